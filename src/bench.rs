@@ -6,11 +6,14 @@ use crate::alloc_count;
 use crate::infer::{InferError, ModelSpec, Network};
 use std::path::Path;
 use std::time::Instant;
+use tract_linalg::multithread::{multithread_tract_scope, Executor};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelTiming {
     pub name: String,
     pub precision: String,
+    /// Threads tract split the matrix products over (`multithread-mm`).
+    pub threads: usize,
     pub median_ms: f64,
     pub p90_ms: f64,
     /// Heap allocations per inference (all inside tract), when the counting allocator is installed.
@@ -33,13 +36,34 @@ fn fill_pattern(data: &mut [f32]) {
     }
 }
 
-/// Times every spec in `models_dir` whose name contains `filter`.
+/// What tract runs on: the calling thread alone, or a pool of `threads`.
+fn executor(threads: usize) -> Result<Executor, InferError> {
+    if threads <= 1 {
+        return Ok(Executor::SingleThread);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .start_handler(|_| alloc_count::set_thread_scope(alloc_count::Scope::Tract))
+        .build()
+        .map_err(|e| InferError::Tract {
+            model: "(thread pool)".into(),
+            message: format!("cannot start {threads} threads: {e}"),
+        })?;
+    Ok(Executor::MultiThread(std::sync::Arc::new(pool)))
+}
+
+/// Times every spec in `models_dir` whose name contains `filter`, once per entry of `threads`.
 pub fn bench_models(
     models_dir: &Path,
     filter: &str,
     warmup: usize,
     runs: usize,
+    threads: &[usize],
 ) -> Result<Vec<ModelTiming>, InferError> {
+    let executors = threads
+        .iter()
+        .map(|&t| Ok((t.max(1), executor(t)?)))
+        .collect::<Result<Vec<_>, InferError>>()?;
     let mut specs: Vec<_> = std::fs::read_dir(models_dir)
         .map_err(|source| InferError::Read {
             path: models_dir.to_owned(),
@@ -59,38 +83,50 @@ pub fn bench_models(
         for i in 0..net.spec().inputs().count() {
             fill_pattern(net.input_mut(i));
         }
-        for _ in 0..warmup {
-            net.run()?;
+        for (threads, executor) in &executors {
+            let timing = multithread_tract_scope(executor.clone(), || time_network(&mut net, warmup, runs))?;
+            out.push(ModelTiming {
+                threads: *threads,
+                ..timing
+            });
         }
-        let before = alloc_count::snapshot();
-        let mut times = Vec::with_capacity(runs);
-        for _ in 0..runs {
-            let start = Instant::now();
-            net.run()?;
-            times.push(start.elapsed().as_secs_f64() * 1e3);
-        }
-        let used = alloc_count::snapshot() - before;
-        times.sort_by(f64::total_cmp);
-        out.push(ModelTiming {
-            name: net.spec().name.clone(),
-            precision: net.spec().precision.clone(),
-            median_ms: quantile(&times, 0.5),
-            p90_ms: quantile(&times, 0.9),
-            allocations_per_run: used.tract as f64 / runs as f64,
-            bytes_per_run: used.tract_bytes as f64 / runs as f64,
-        });
     }
     Ok(out)
 }
 
+fn time_network(net: &mut Network, warmup: usize, runs: usize) -> Result<ModelTiming, InferError> {
+    for _ in 0..warmup {
+        net.run()?;
+    }
+    let before = alloc_count::snapshot();
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        let start = Instant::now();
+        net.run()?;
+        times.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    let used = alloc_count::snapshot() - before;
+    times.sort_by(f64::total_cmp);
+    Ok(ModelTiming {
+        name: net.spec().name.clone(),
+        precision: net.spec().precision.clone(),
+        threads: 1,
+        median_ms: quantile(&times, 0.5),
+        p90_ms: quantile(&times, 0.9),
+        allocations_per_run: used.tract as f64 / runs as f64,
+        bytes_per_run: used.tract_bytes as f64 / runs as f64,
+    })
+}
+
 /// A Markdown table of timings.
 pub fn table(timings: &[ModelTiming]) -> String {
-    let mut s = String::from("| model | precision | median ms | p90 ms | allocations/run | KiB allocated/run |\n|---|---|---|---|---|---|\n");
+    let mut s = String::from("| model | precision | threads | median ms | p90 ms | allocations/run | KiB allocated/run |\n|---|---|---|---|---|---|---|\n");
     for t in timings {
         s += &format!(
-            "| {} | {} | {:.2} | {:.2} | {:.0} | {:.0} |\n",
+            "| {} | {} | {} | {:.2} | {:.2} | {:.0} | {:.0} |\n",
             t.name,
             t.precision,
+            t.threads,
             t.median_ms,
             t.p90_ms,
             t.allocations_per_run,
@@ -116,7 +152,8 @@ pub struct PipelineBench {
     pub cpu_ms_per_frame: f64,
     pub rss_start_mib: f64,
     pub rss_end_mib: f64,
-    pub ours_allocations_per_frame: f64,
+    /// All our allocations in the measured run, the buffers `run` sizes at its start included.
+    pub ours_allocations: u64,
     pub tract_allocations_per_frame: f64,
 }
 
@@ -163,18 +200,80 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for StampedOnDe
     }
 }
 
-/// Runs the live loop over pre-decoded frames (no decoding, no pacing) into a null sink.
+/// A camera running at a fixed rate whose newest frame the loop takes: a loop that is early
+/// waits for the next tick; a late one gets the latest tick's frame (the ones between are
+/// dropped), stamped with that tick, so latency includes the wait in the camera's buffer.
+struct PacedCamera<S> {
+    inner: S,
+    period_us: f64,
+    start_us: Option<u64>,
+    next_tick: u64,
+}
+
+impl<S: crate::capture::FrameSource> crate::capture::FrameSource for PacedCamera<S> {
+    fn next_pair(
+        &mut self,
+        out: &mut crate::capture::StereoFrame,
+    ) -> Result<(), crate::capture::CaptureError> {
+        use crate::capture::clock::monotonic_us;
+        let start = *self.start_us.get_or_insert_with(monotonic_us);
+        let tick_at = |k: u64| start + (k as f64 * self.period_us) as u64;
+        let now = monotonic_us();
+        let latest = ((now - start) as f64 / self.period_us) as u64;
+        let tick = if latest < self.next_tick {
+            std::thread::sleep(std::time::Duration::from_micros(tick_at(self.next_tick) - now));
+            self.next_tick
+        } else {
+            latest
+        };
+        self.inner.next_pair(out)?;
+        out.timestamp_us = tick_at(tick);
+        self.next_tick = tick + 1;
+        Ok(())
+    }
+
+    fn health(&self) -> crate::capture::SourceHealth {
+        self.inner.health()
+    }
+
+    fn dimensions(&self) -> (u32, u32) {
+        self.inner.dimensions()
+    }
+}
+
+/// Frames run through the loop before measuring.
+const WARMUP_FRAMES: u64 = 40;
+
+/// Runs the live loop over pre-decoded frames (no decoding) into a null sink: as fast as it
+/// takes them, or paced like a camera at `rate_hz`, after a warm-up of [`WARMUP_FRAMES`].
 pub fn bench_pipeline(
     label: &str,
     pipeline: &mut crate::pipeline::GazePipeline,
     frames: Vec<crate::capture::StereoFrame>,
     count: u64,
+    rate_hz: Option<f64>,
 ) -> Result<PipelineBench, crate::pipeline::runner::RunError> {
     use crate::pipeline::runner::{run, RunOptions};
-    let mut source =
-        StampedOnDelivery(crate::capture::memory::MemorySource::new(frames, 30.0).with_limit(count));
     let mut sink = crate::link::FrameWriter::new(std::io::sink());
     let stop = std::sync::atomic::AtomicBool::new(false);
+    // Warm-up, not measured: first detection, tracing call sites, the scout's buffers.
+    let warm_frames = frames.iter().take(2).cloned().collect();
+    let mut warm = StampedOnDelivery(crate::capture::memory::MemorySource::new(warm_frames, 30.0));
+    let warm_options = RunOptions {
+        max_frames: Some(WARMUP_FRAMES),
+        status_every: std::time::Duration::from_secs(3600),
+    };
+    run(pipeline, &mut warm, &mut sink, &stop, warm_options)?;
+    let memory = crate::capture::memory::MemorySource::new(frames, 30.0).with_limit(count);
+    let mut source: Box<dyn crate::capture::FrameSource + Send> = match rate_hz {
+        Some(hz) => Box::new(PacedCamera {
+            inner: memory,
+            period_us: 1e6 / hz,
+            start_us: None,
+            next_tick: 0,
+        }),
+        None => Box::new(StampedOnDelivery(memory)),
+    };
     let rss_start_mib = rss_mib();
     let cpu_start = cpu_seconds();
     let before = alloc_count::snapshot();
@@ -182,7 +281,7 @@ pub fn bench_pipeline(
         max_frames: Some(count),
         status_every: std::time::Duration::from_secs(10),
     };
-    let mut stats = run(pipeline, &mut source, &mut sink, &stop, options)?;
+    let mut stats = run(pipeline, source.as_mut(), &mut sink, &stop, options)?;
     let used = alloc_count::snapshot() - before;
     let n = stats.frames.max(1) as f64;
     let ms = |w: &mut crate::pipeline::stats::LatencyWindow| {
@@ -205,22 +304,56 @@ pub fn bench_pipeline(
         cpu_ms_per_frame: (cpu_seconds() - cpu_start) * 1e3 / n,
         rss_start_mib,
         rss_end_mib: rss_mib(),
-        ours_allocations_per_frame: used.ours as f64 / n,
+        ours_allocations: used.ours,
         tract_allocations_per_frame: used.tract as f64 / n,
     })
+}
+
+/// The machine's own noise, measured like a run: `work_ms` of plain single-thread arithmetic per
+/// frame, paced at `rate_hz` (or back to back), `frames` times. Returns its (p50, p99, max) ms.
+/// A run's p99 far above its p50 means little when this control's is too: on a shared virtual
+/// machine the stalls are the host's, not the pipeline's.
+pub fn jitter_control(work_ms: f64, frames: u64, rate_hz: Option<f64>) -> (f64, f64, f64) {
+    fn spin(rounds: u64) -> u64 {
+        (0..rounds).fold(1u64, |x, i| {
+            std::hint::black_box(x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(i))
+        })
+    }
+    let probe = Instant::now();
+    std::hint::black_box(spin(1_000_000));
+    let rounds = (work_ms / (probe.elapsed().as_secs_f64() * 1e3) * 1e6) as u64;
+    let start = Instant::now();
+    let mut times = Vec::with_capacity(frames as usize);
+    for i in 0..frames {
+        if let Some(hz) = rate_hz {
+            let tick = start + std::time::Duration::from_secs_f64(i as f64 / hz);
+            if let Some(wait) = tick.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let t = Instant::now();
+        std::hint::black_box(spin(rounds));
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    (
+        quantile(&times, 0.5),
+        quantile(&times, 0.99),
+        times.last().copied().unwrap_or(0.0),
+    )
 }
 
 /// A Markdown table of pipeline runs.
 pub fn pipeline_table(runs: &[PipelineBench]) -> String {
     let mut s = String::from(
-        "| run | frames | fps | latency p50 / p99 ms | detect p50 / p99 | landmarks p50 / p99 | gaze p50 / p99 | geometry p50 | detections | CPU ms/frame | RSS start → end MiB | our allocs/frame | tract allocs/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| run | frames | fps | latency p50 / p99 ms | detect p50 / p99 | landmarks p50 / p99 | gaze p50 / p99 | geometry p50 | detections | CPU ms/frame | RSS start → end MiB | our allocations (run start-up incl.) | tract allocs/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in runs {
         let [d, l, g, geo] = r.stages_ms;
         s += &format!(
-            "| {} | {} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2} | {} | {:.1} | {:.0} → {:.0} | {:.2} | {:.0} |\n",
+            "| {} | {} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2} | {} | {:.1} | {:.0} → {:.0} | {} | {:.0} |\n",
             r.label, r.frames, r.fps, r.latency_p50_ms, r.latency_p99_ms, d.0, d.1, l.0, l.1, g.0, g.1, geo.0, r.detections,
-            r.cpu_ms_per_frame, r.rss_start_mib, r.rss_end_mib, r.ours_allocations_per_frame, r.tract_allocations_per_frame
+            r.cpu_ms_per_frame, r.rss_start_mib, r.rss_end_mib, r.ours_allocations, r.tract_allocations_per_frame
         );
     }
     s

@@ -41,12 +41,8 @@ enum Command {
         /// `stdout`, `pty`, or `serial:/dev/ttyACM0[@115200]`.
         #[arg(long, default_value = "stdout")]
         sink: String,
-        /// `light` meets the 100 ms freshness bound on a 2-core board; `accurate` does not yet
-        /// (docs/PERFORMANCE.md).
-        #[arg(long, value_enum, default_value_t = Profile::Light)]
-        profile: Profile,
-        #[arg(long, default_value = "models")]
-        models: PathBuf,
+        #[command(flatten)]
+        pipeline: PipelineArgs,
         /// Stop after this many frames.
         #[arg(long)]
         max_frames: Option<u64>,
@@ -68,10 +64,8 @@ enum Command {
         /// Write the image annotated with boxes, landmarks and gaze arrows here (PNG).
         #[arg(long)]
         out: Option<PathBuf>,
-        #[arg(long, value_enum, default_value_t = Profile::Accurate)]
-        profile: Profile,
-        #[arg(long, default_value = "models")]
-        models: PathBuf,
+        #[command(flatten)]
+        pipeline: PipelineArgs,
     },
     /// Decode and print the gaze stream arriving on a serial port (the motor controller's view).
     Listen {
@@ -132,6 +126,10 @@ enum BenchCommand {
         calib: PathBuf,
         #[arg(long, default_value = "data/replay")]
         replay: PathBuf,
+        /// Pipeline settings (TOML) every run starts from; each run then sets its own profile,
+        /// workers and tracking.
+        #[arg(long)]
+        config: Option<PathBuf>,
         #[arg(long, default_value = "models")]
         models: PathBuf,
         /// Frames per configuration (the replay loops); 100000 checks that RSS stays flat.
@@ -143,6 +141,10 @@ enum BenchCommand {
         /// Only the default configuration (2 workers, tracking) per profile.
         #[arg(long)]
         quick: bool,
+        /// Deliver frames like a camera at this rate (latest-frame-wins, stamped at their tick)
+        /// instead of as fast as the loop takes them.
+        #[arg(long)]
+        rate: Option<f64>,
     },
     /// Time every network in tract (compare: scripts/models/bench_onnxruntime.py).
     Models {
@@ -153,13 +155,88 @@ enum BenchCommand {
         filter: String,
         #[arg(long, default_value_t = 50)]
         runs: usize,
+        /// Thread counts to time each model with (tract's `multithread-mm`), e.g. `1,2`.
+        #[arg(long, value_delimiter = ',', default_value = "1")]
+        threads: Vec<usize>,
     },
+}
+
+/// The pipeline settings shared by `run` and `infer`: a settings file, then the flags given.
+#[derive(clap::Args)]
+struct PipelineArgs {
+    /// Pipeline settings (TOML, fields of `PipelineConfig`; missing fields keep their defaults).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// `light` (the default of `run`) meets the 100 ms freshness bound on a 2-core board;
+    /// `accurate` (the default of `infer`) is slower (docs/PERFORMANCE.md). Overrides --config.
+    #[arg(long, value_enum)]
+    profile: Option<Profile>,
+    /// Directory of model specs and ONNX files.
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// Face detector spec name, e.g. `retinaface_mnet025_640x360` (default: BlazeFace full-range).
+    #[arg(long)]
+    detector: Option<String>,
+}
+
+impl PipelineArgs {
+    /// The settings file, or the defaults with `default_profile`; then the flags given.
+    fn config(&self, default_profile: Profile) -> Result<PipelineConfig> {
+        let mut config = match &self.config {
+            Some(path) => PipelineConfig::load(path)?,
+            None => PipelineConfig {
+                profile: default_profile,
+                ..PipelineConfig::default()
+            },
+        };
+        if let Some(profile) = self.profile {
+            config.profile = profile;
+        }
+        if let Some(models) = &self.models {
+            config.models_dir = models.clone();
+        }
+        if let Some(detector) = &self.detector {
+            config.detector = detector.clone();
+        }
+        Ok(config)
+    }
 }
 
 #[derive(Subcommand)]
 enum CalibCommand {
     /// Print a readable summary: models, fields of view, baseline, table distance and tilt.
     Show { file: PathBuf },
+}
+
+/// One configuration `bench pipeline` measures; each differs from the default in one choice.
+struct BenchVariant {
+    workers: usize,
+    tracking: bool,
+    parallel_gaze: bool,
+    background_scan: bool,
+}
+
+impl BenchVariant {
+    const DEFAULT: Self = Self {
+        workers: 2,
+        tracking: true,
+        parallel_gaze: true,
+        background_scan: true,
+    };
+
+    fn label(config: &PipelineConfig) -> String {
+        let tracking = match (config.tracking, config.scans_in_background()) {
+            (false, _) => "detect every frame",
+            (true, true) => "tracking, background scan",
+            (true, false) => "tracking, inline scan",
+        };
+        let gaze = if config.parallel_gaze && config.workers > 1 {
+            "gaze on 2 threads"
+        } else {
+            "gaze on 1 thread"
+        };
+        format!("{} worker(s), {tracking}, {gaze}", config.workers)
+    }
 }
 
 /// Decodes a whole replay directory into memory, so benchmarks time the pipeline, not PNG/JPEG.
@@ -201,8 +278,7 @@ fn main() -> Result<()> {
             calib,
             source,
             sink,
-            profile,
-            models,
+            pipeline,
             max_frames,
             no_tracking,
             log_format,
@@ -210,12 +286,8 @@ fn main() -> Result<()> {
         } => {
             init_logging(log_format);
             let calib = Calibration::load(&calib).context("refusing to start without a valid calibration")?;
-            let config = PipelineConfig {
-                models_dir: models,
-                profile,
-                tracking: !no_tracking,
-                ..PipelineConfig::default()
-            };
+            let mut config = pipeline.config(Profile::Light)?;
+            config.tracking &= !no_tracking;
             let models = ModelSet::load(&config)
                 .context("refusing to start: a model is missing or does not match its spec")?;
             let mut pipeline = GazePipeline::new(config, calib, models)?;
@@ -250,53 +322,86 @@ fn main() -> Result<()> {
                 BenchCommand::Pipeline {
                     calib,
                     replay,
+                    config,
                     models,
                     frames,
                     profile,
                     quick,
+                    rate,
                 },
         } => {
             let calib = Calibration::load(&calib)?;
             let loaded = load_replay(&replay)?;
+            let base = match config {
+                Some(path) => PipelineConfig::load(&path)?,
+                None => PipelineConfig::default(),
+            };
             let profiles = profile.map_or(vec![Profile::Accurate, Profile::Light], |p| vec![p]);
-            let variants: &[(usize, bool)] = if quick {
-                &[(2, true)]
+            let variants: &[BenchVariant] = if quick {
+                &[BenchVariant::DEFAULT]
             } else {
-                &[(2, true), (1, true), (2, false)]
+                &[
+                    BenchVariant::DEFAULT,
+                    BenchVariant {
+                        parallel_gaze: false,
+                        ..BenchVariant::DEFAULT
+                    },
+                    BenchVariant {
+                        background_scan: false,
+                        ..BenchVariant::DEFAULT
+                    },
+                    BenchVariant {
+                        workers: 1,
+                        ..BenchVariant::DEFAULT
+                    },
+                    BenchVariant {
+                        tracking: false,
+                        ..BenchVariant::DEFAULT
+                    },
+                ]
             };
             let mut runs = Vec::new();
             for profile in profiles {
-                for &(workers, tracking) in variants {
+                for variant in variants {
                     let config = PipelineConfig {
                         models_dir: models.clone(),
                         profile,
-                        workers,
-                        tracking,
-                        ..PipelineConfig::default()
+                        workers: variant.workers,
+                        tracking: variant.tracking,
+                        parallel_gaze: variant.parallel_gaze,
+                        background_scan: variant.background_scan,
+                        ..base.clone()
                     };
+                    let label = format!("{profile:?}, {}", BenchVariant::label(&config));
                     let set = ModelSet::load(&config)?;
                     let mut pipeline = GazePipeline::new(config, calib.clone(), set)?;
-                    let mode = if tracking {
-                        "tracking"
-                    } else {
-                        "detect every frame"
-                    };
-                    let label = format!("{profile:?}, {workers} worker(s), {mode}");
                     eprintln!("bench: {label}");
                     runs.push(nico_gaze::bench::bench_pipeline(
                         &label,
                         &mut pipeline,
                         loaded.clone(),
                         frames,
+                        rate,
                     )?);
                 }
             }
             print!("{}", nico_gaze::bench::pipeline_table(&runs));
+            let control_ms = 10.0;
+            let (p50, p99, max) = nico_gaze::bench::jitter_control(control_ms, frames.min(1000), rate);
+            println!(
+                "\ncontrol (the machine's own jitter): {control_ms} ms of plain arithmetic per frame, paced alike: p50 {p50:.1} / p99 {p99:.1} / max {max:.1} ms"
+            );
         }
         Command::Bench {
-            command: BenchCommand::Models { models, filter, runs },
+            command:
+                BenchCommand::Models {
+                    models,
+                    filter,
+                    runs,
+                    threads,
+                },
         } => {
-            let timings = nico_gaze::bench::bench_models(&models, &filter, 5, runs)?;
+            let timings = nico_gaze::bench::bench_models(&models, &filter, 5, runs, &threads)?;
             print!("{}", nico_gaze::bench::table(&timings));
         }
         Command::Calib {
@@ -312,8 +417,7 @@ fn main() -> Result<()> {
             image,
             calib,
             out,
-            profile,
-            models,
+            pipeline,
         } => {
             use nico_gaze::pipeline::single;
             let mut img = nico_gaze::vision::annotate::load(&image)?;
@@ -321,11 +425,7 @@ fn main() -> Result<()> {
                 Some(path) => Calibration::load(&path)?.rig.left,
                 None => single::default_camera(img.width(), img.height()),
             };
-            let config = PipelineConfig {
-                models_dir: models,
-                profile,
-                ..PipelineConfig::default()
-            };
+            let config = pipeline.config(Profile::Accurate)?;
             let mut set = ModelSet::load(&config).context("a model is missing or does not match its spec")?;
             let results = single::infer_image(&mut set, &img, &camera)?;
             println!(

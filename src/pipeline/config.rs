@@ -1,7 +1,16 @@
 //! Pipeline settings, with the defaults a NICO deployment starts from.
 
 use serde::Deserialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// A pipeline settings file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read pipeline settings {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("pipeline settings {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
 
 /// Which gaze network runs: the accurate ETH-XGaze face model or the light MPIIGaze eye model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
@@ -33,8 +42,11 @@ pub struct PipelineConfig {
     pub primary: PrimaryRule,
     /// Track the face from the last landmarks instead of detecting every frame (MediaPipe-style).
     pub tracking: bool,
-    /// Re-detect at least this often while tracking, to notice new people (frames; 0 = never).
+    /// Scan the whole frame for people at least this often while tracking (frames; 0 = never).
     pub redetect_every: u32,
+    /// Run that scan on a thread of its own, off the critical path, instead of inline in the
+    /// frame that is due (which then waits for the full-frame detector in both eyes).
+    pub background_scan: bool,
     /// A left/right face pair further from the epipolar plane than this is not the same person.
     pub max_epipolar_deg: f64,
     /// Triangulated head points with a larger reprojection error fall back to the box centres.
@@ -54,6 +66,9 @@ pub struct PipelineConfig {
     pub median_window: usize,
     /// Worker threads: 2 runs the eyes in parallel on a 2-core board; 1 runs them in turn.
     pub workers: usize,
+    /// Let tract split the gaze network's matrix products over `workers` threads (the eyes'
+    /// stages are done by then, so both cores are free for it).
+    pub parallel_gaze: bool,
 }
 
 impl Default for PipelineConfig {
@@ -69,6 +84,7 @@ impl Default for PipelineConfig {
             primary: PrimaryRule::Nearest,
             tracking: true,
             redetect_every: 30,
+            background_scan: true,
             max_epipolar_deg: 3.0,
             max_triangulation_px: 8.0,
             max_age_ms: 100,
@@ -79,6 +95,74 @@ impl Default for PipelineConfig {
             smoother: super::temporal::SmootherKind::OneEuro,
             median_window: 7,
             workers: 2,
+            parallel_gaze: true,
         }
+    }
+}
+
+impl PipelineConfig {
+    /// Whether the periodic full-frame scan runs on the scout thread.
+    pub fn scans_in_background(&self) -> bool {
+        self.tracking && self.redetect_every > 0 && self.background_scan
+    }
+
+    /// Reads a TOML file of settings; fields it leaves out keep their defaults, unknown ones are
+    /// refused (a misspelt knob must not be silently ignored on the robot).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let config: Self = toml::from_str(&text).map_err(|e| ConfigError::Invalid {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        if config.workers == 0 {
+            return Err(ConfigError::Invalid {
+                path: path.to_owned(),
+                message: "workers must be at least 1".into(),
+            });
+        }
+        Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(name: &str, text: &str) -> PathBuf {
+        let path = std::env::temp_dir().join(format!("nico-gaze-{}-{name}.toml", std::process::id()));
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn a_partial_file_keeps_the_other_defaults() {
+        let path = write(
+            "partial",
+            "profile = \"light\"\ndetector = \"retinaface_mnet025_640x360\"\n",
+        );
+        let config = PipelineConfig::load(&path).unwrap();
+        assert_eq!(config.profile, Profile::Light);
+        assert_eq!(config.detector, "retinaface_mnet025_640x360");
+        assert_eq!(config.redetect_every, PipelineConfig::default().redetect_every);
+    }
+
+    #[test]
+    fn misspelt_fields_missing_files_and_zero_workers_are_errors() {
+        let path = write("misspelt", "redetect_evry = 10\n");
+        let message = PipelineConfig::load(&path).unwrap_err().to_string();
+        assert!(message.contains("redetect_evry"), "{message}");
+        let path = write("zero-workers", "workers = 0\n");
+        assert!(PipelineConfig::load(&path)
+            .unwrap_err()
+            .to_string()
+            .contains("workers"));
+        let missing = Path::new("/nonexistent/pipeline.toml");
+        assert!(matches!(
+            PipelineConfig::load(missing),
+            Err(ConfigError::Read { .. })
+        ));
     }
 }

@@ -5,6 +5,7 @@ pub mod config;
 pub mod models;
 pub mod perception;
 pub mod runner;
+pub mod scout;
 pub mod single;
 pub mod stats;
 pub mod stereo_faces;

@@ -3,10 +3,13 @@
 
 use super::config::{PipelineConfig, Profile};
 use crate::infer::{InferError, ModelSpec, Network};
-use crate::vision::{blazeface::BlazeFace, face_mesh::FaceMesh, gaze::GazeEstimator, head_pose::FaceModel};
+use crate::vision::{detector::Detector, face_mesh::FaceMesh, gaze::GazeEstimator, head_pose::FaceModel};
 
 pub struct ModelSet {
-    pub detectors: [BlazeFace; 2],
+    pub detectors: [Detector; 2],
+    /// The background scan's own pair (`PipelineConfig::background_scan`), so it never waits
+    /// for the loop's.
+    pub scouts: Option<[Detector; 2]>,
     pub meshes: [FaceMesh; 2],
     pub gaze: GazeEstimator,
     pub face_model: FaceModel,
@@ -29,9 +32,17 @@ impl ModelSet {
         })?;
         Ok(Self {
             detectors: [
-                BlazeFace::new(network(config, &config.detector)?)?,
-                BlazeFace::new(network(config, &config.detector)?)?,
+                Detector::new(network(config, &config.detector)?)?,
+                Detector::new(network(config, &config.detector)?)?,
             ],
+            scouts: if config.scans_in_background() {
+                Some([
+                    Detector::new(network(config, &config.detector)?)?,
+                    Detector::new(network(config, &config.detector)?)?,
+                ])
+            } else {
+                None
+            },
             meshes: [
                 FaceMesh::new(network(config, &config.landmarks)?)?,
                 FaceMesh::new(network(config, &config.landmarks)?)?,

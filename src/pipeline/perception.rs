@@ -4,14 +4,14 @@
 use crate::image::RgbImage;
 use crate::infer::InferError;
 use crate::vision::{
-    blazeface::{letterbox, BlazeFace},
     crop::Roi,
+    detector::Detector,
     face_mesh::{FaceMesh, Landmarks},
     Face, Faces,
 };
 
 pub struct ViewPerception {
-    pub detector: BlazeFace,
+    pub detector: Detector,
     pub mesh: FaceMesh,
     /// Where the primary face is expected this frame (from the last landmarks).
     pub tracking: Option<Roi>,
@@ -20,7 +20,7 @@ pub struct ViewPerception {
 }
 
 impl ViewPerception {
-    pub fn new(detector: BlazeFace, mesh: FaceMesh) -> Self {
+    pub fn new(detector: Detector, mesh: FaceMesh) -> Self {
         Self {
             detector,
             mesh,
@@ -32,7 +32,7 @@ impl ViewPerception {
 
     /// Runs the detector over the whole frame (letterboxed).
     pub fn detect(&mut self, image: &RgbImage) -> Result<&Faces, InferError> {
-        self.detections = self.detector.detect(image, &letterbox(image))?;
+        self.detections = self.detector.detect_frame(image)?;
         Ok(&self.detections)
     }
 

@@ -125,10 +125,22 @@ fn gaze_message(out: &FrameOutcome, seq: u32) -> Message {
 }
 
 /// Runs until `stop` is set, the source ends, or `options.max_frames` frames were processed.
+/// The loop itself runs on the pipeline's worker threads, so the eyes split across them without
+/// a cross-pool hand-off per frame.
 pub fn run(
     pipeline: &mut GazePipeline,
-    source: &mut dyn FrameSource,
-    sink: &mut dyn CellSink,
+    source: &mut (dyn FrameSource + Send),
+    sink: &mut (dyn CellSink + Send),
+    stop: &AtomicBool,
+    options: RunOptions,
+) -> Result<RunStats, RunError> {
+    pipeline.with_workers(|pipeline| run_on_workers(pipeline, source, sink, stop, options))
+}
+
+fn run_on_workers(
+    pipeline: &mut GazePipeline,
+    source: &mut (dyn FrameSource + Send),
+    sink: &mut (dyn CellSink + Send),
     stop: &AtomicBool,
     options: RunOptions,
 ) -> Result<RunStats, RunError> {

@@ -5,7 +5,7 @@ use super::ModelSet;
 use crate::geometry::{gaze::YawPitch, Camera, ImageSize, Pinhole, Pose, RadialTangential};
 use crate::image::RgbImage;
 use crate::infer::InferError;
-use crate::vision::{annotate, blazeface::letterbox, face_mesh::Landmarks, gaze::Gaze, head_pose, Face};
+use crate::vision::{annotate, face_mesh::Landmarks, gaze::Gaze, head_pose, Face};
 use nalgebra::Point2;
 use std::fmt;
 
@@ -37,7 +37,7 @@ pub fn infer_image(
     image: &RgbImage,
     camera: &Camera,
 ) -> Result<Vec<FaceResult>, InferError> {
-    let faces = models.detectors[0].detect(image, &letterbox(image))?;
+    let faces = models.detectors[0].detect_frame(image)?;
     let mut out = Vec::with_capacity(faces.len());
     for face in faces {
         let mut result = FaceResult {

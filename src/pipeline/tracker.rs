@@ -6,6 +6,7 @@ use super::{
     config::PipelineConfig,
     models::ModelSet,
     perception::ViewPerception,
+    scout::{review, Scan, Scout},
     stereo_faces::{match_faces, primary},
     temporal::{confidence, Evidence, FixationDetector, OneEuro2, Smoother, SmootherKind, WindowedMedian2},
 };
@@ -13,9 +14,10 @@ use crate::calib::Calibration;
 use crate::geometry::table::Ray;
 use crate::image::RgbImage;
 use crate::infer::InferError;
-use crate::vision::{gaze::GazeEstimator, head_pose, head_pose::FaceModel};
+use crate::vision::{gaze::GazeEstimator, head_pose, head_pose::FaceModel, Face};
 use nalgebra::{Point2, Point3, Vector3};
 use std::time::Instant;
+use tract_linalg::multithread::{multithread_tract_scope, Executor};
 
 /// Microseconds spent in each stage of one frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -48,6 +50,8 @@ pub struct FrameOutcome {
     pub invalid_geometry: bool,
     /// Whether this frame ran the detector (vs tracking from the last landmarks).
     pub detected: bool,
+    /// Whether a background scan came back this frame and moved tracking to another person.
+    pub switched: bool,
     pub times: StageTimes,
 }
 
@@ -55,6 +59,8 @@ pub struct GazePipeline {
     config: PipelineConfig,
     calib: Calibration,
     views: [ViewPerception; 2],
+    /// The periodic full-frame scan, when it runs in the background.
+    scout: Option<Scout>,
     gaze: GazeEstimator,
     face_model: FaceModel,
     smoother: Smoother,
@@ -63,6 +69,9 @@ pub struct GazePipeline {
     others: u8,
     last_head_pose: Option<crate::geometry::Pose>,
     workers: std::sync::Arc<rayon::ThreadPool>,
+    /// What tract runs the gaze network on: its own pool (charged to tract by the counting
+    /// allocator), or the calling thread alone.
+    gaze_executor: Executor,
     user_calibration: Option<crate::eval::user_calib::UserCalibration>,
 }
 
@@ -75,16 +84,29 @@ impl GazePipeline {
     pub fn new(config: PipelineConfig, calib: Calibration, models: ModelSet) -> Result<Self, std::io::Error> {
         let ModelSet {
             detectors: [dl, dr],
+            scouts,
             meshes: [ml, mr],
             gaze,
             face_model,
         } = models;
+        let scout = scouts.map(Scout::spawn).transpose()?;
         let workers = rayon::ThreadPoolBuilder::new()
             .num_threads(config.workers.max(1))
             .thread_name(|i| format!("nico-gaze-eye-{i}"))
             .start_handler(|_| crate::alloc_count::set_thread_scope(crate::alloc_count::Scope::Ours))
             .build()
             .map_err(std::io::Error::other)?;
+        let gaze_executor = if config.parallel_gaze && config.workers > 1 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(config.workers)
+                .thread_name(|i| format!("nico-gaze-tract-{i}"))
+                .start_handler(|_| crate::alloc_count::set_thread_scope(crate::alloc_count::Scope::Tract))
+                .build()
+                .map_err(std::io::Error::other)?;
+            Executor::MultiThread(std::sync::Arc::new(pool))
+        } else {
+            Executor::SingleThread
+        };
         Ok(Self {
             smoother: match config.smoother {
                 SmootherKind::OneEuro => Smoother::OneEuro(OneEuro2::new(
@@ -95,6 +117,7 @@ impl GazePipeline {
             },
             fixation: FixationDetector::new(config.fixation_ms),
             views: [ViewPerception::new(dl, ml), ViewPerception::new(dr, mr)],
+            scout,
             config,
             calib,
             gaze,
@@ -103,6 +126,7 @@ impl GazePipeline {
             others: 0,
             last_head_pose: None,
             workers: std::sync::Arc::new(workers),
+            gaze_executor,
             user_calibration: None,
         })
     }
@@ -166,7 +190,12 @@ impl GazePipeline {
             timestamp_us,
             ..FrameOutcome::default()
         };
-        let tracked = self.config.tracking && self.perceive_by_tracking(left, right, &mut out)?;
+        let scan = match self.scout.as_mut().and_then(Scout::poll) {
+            Some(scan) => Some(scan?),
+            None => None,
+        };
+        let tracked =
+            self.config.tracking && self.perceive_by_tracking(left, right, scan.as_ref(), &mut out)?;
         if !tracked && !self.perceive_by_detection(left, right, &mut out)? {
             self.lose_face(&mut out);
             return Ok(out);
@@ -181,19 +210,51 @@ impl GazePipeline {
         &mut self,
         left: &RgbImage,
         right: &RgbImage,
+        scan: Option<&Scan>,
         out: &mut FrameOutcome,
     ) -> Result<bool, InferError> {
         let _span = tracing::debug_span!("track").entered();
-        let due = self.config.redetect_every > 0 && self.frames_since_detection >= self.config.redetect_every;
-        if due || self.views.iter().any(|v| v.tracking.is_none()) {
+        if self.views.iter().any(|v| v.tracking.is_none()) {
             return Ok(false);
         }
+        let due = self.config.redetect_every > 0 && self.frames_since_detection >= self.config.redetect_every;
+        if due {
+            match &mut self.scout {
+                None => return Ok(false),
+                // A busy scout is offered the next frame again.
+                Some(scout) => {
+                    if scout.offer(left, right, out.timestamp_us) {
+                        self.frames_since_detection = 0;
+                    }
+                }
+            }
+        }
+        let switch_to = scan.and_then(|scan| self.primary_elsewhere(scan));
+        out.switched = switch_to.is_some();
         let start = Instant::now();
         let [vl, vr] = &mut self.views;
-        let (l, r) = rayon::join(|| vl.track(left), || vr.track(right));
+        let (l, r) = match switch_to {
+            Some((fl, fr)) => rayon::join(|| vl.start_tracking(left, &fl), || vr.start_tracking(right, &fr)),
+            None => rayon::join(|| vl.track(left), || vr.track(right)),
+        };
         out.times.landmarks_us = micros(start);
         self.frames_since_detection += 1;
         Ok(l? && r?)
+    }
+
+    /// Counts the people a background scan found and returns the primary person's detections
+    /// when that is no longer the face being tracked.
+    fn primary_elsewhere(&mut self, scan: &Scan) -> Option<(Face, Face)> {
+        let tracked = self.views[0].tracking?;
+        let review = review(
+            scan,
+            &self.calib.rig,
+            &tracked,
+            self.config.primary,
+            self.config.max_epipolar_deg,
+        );
+        self.others = review.others;
+        review.switch_to
     }
 
     fn perceive_by_detection(
@@ -270,9 +331,10 @@ impl GazePipeline {
         };
         self.last_head_pose = Some(pose.camera_from_object);
         let start = Instant::now();
-        let gaze = self
-            .gaze
-            .estimate(left, &rig.left, &self.face_model, &pose.camera_from_object)?;
+        let (gaze, face_model) = (&mut self.gaze, &self.face_model);
+        let gaze = multithread_tract_scope(self.gaze_executor.clone(), || {
+            gaze.estimate(left, &rig.left, face_model, &pose.camera_from_object)
+        })?;
         out.times.gaze_us = micros(start);
         let Some(gaze) = gaze else {
             out.invalid_geometry = true;

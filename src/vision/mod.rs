@@ -5,6 +5,7 @@ pub mod annotate;
 pub mod binned;
 pub mod blazeface;
 pub mod crop;
+pub mod detector;
 pub mod face_mesh;
 pub mod gaze;
 pub mod head_pose;

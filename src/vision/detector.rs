@@ -1,0 +1,56 @@
+//! The face detector a configuration names: BlazeFace or RetinaFace, chosen by the spec's
+//! `[decoder] kind`. An enum rather than a trait object, so the loop holds it by value.
+
+use super::{blazeface::BlazeFace, retinaface::RetinaFace, FaceDetector, Faces};
+use crate::image::RgbImage;
+use crate::infer::{InferError, Network};
+use crate::vision::crop::Roi;
+
+// BlazeFace keeps its anchors inline (18 KiB); a detector is built once and never moved per frame.
+#[allow(clippy::large_enum_variant)]
+pub enum Detector {
+    BlazeFace(BlazeFace),
+    RetinaFace(RetinaFace),
+}
+
+impl Detector {
+    /// Wraps `net` in the decoder its spec names (`mediapipe_ssd` or `retinaface`).
+    pub fn new(net: Network) -> Result<Self, InferError> {
+        let kind = net
+            .spec()
+            .decoder
+            .get("kind")
+            .and_then(|k| k.as_str())
+            .map(str::to_owned);
+        match kind.as_deref() {
+            Some("mediapipe_ssd") => Ok(Self::BlazeFace(BlazeFace::new(net)?)),
+            Some("retinaface") => Ok(Self::RetinaFace(RetinaFace::new(net)?)),
+            Some(other) => Err(net.spec().error(format!(
+                "[decoder] kind \"{other}\" is no face detector (mediapipe_ssd or retinaface)"
+            ))),
+            None => Err(net.spec().error("[decoder] has no kind")),
+        }
+    }
+
+    /// Faces anywhere in the frame.
+    pub fn detect_frame(&mut self, image: &RgbImage) -> Result<Faces, InferError> {
+        let region = self.letterbox(image);
+        self.detect(image, &region)
+    }
+}
+
+impl FaceDetector for Detector {
+    fn detect(&mut self, image: &RgbImage, region: &Roi) -> Result<Faces, InferError> {
+        match self {
+            Self::BlazeFace(d) => FaceDetector::detect(d, image, region),
+            Self::RetinaFace(d) => d.detect(image, region),
+        }
+    }
+
+    fn letterbox(&self, image: &RgbImage) -> Roi {
+        match self {
+            Self::BlazeFace(d) => FaceDetector::letterbox(d, image),
+            Self::RetinaFace(d) => d.letterbox(image),
+        }
+    }
+}
