@@ -6,9 +6,10 @@ mod common;
 
 use common::*;
 use nalgebra::{Point3, Vector3};
+use nico_gaze::capture::StereoFrame;
 use nico_gaze::geometry::metrics::angular_error_3d_deg;
 use nico_gaze::infer::{ModelSpec, Network};
-use nico_gaze::pipeline::Profile;
+use nico_gaze::pipeline::{GazePipeline, ModelSet, PipelineConfig, Profile};
 use nico_gaze::vision::{gaze::GazeEstimator, head_pose::FaceModel};
 
 fn v3(v: &serde_json::Value) -> Vector3<f64> {
@@ -19,15 +20,13 @@ fn v3(v: &serde_json::Value) -> Vector3<f64> {
     )
 }
 
-#[test]
-fn faces_are_found_and_the_head_point_is_triangulated_within_15_mm() {
-    let frames = replay_frames(40);
+/// Head-point errors (mm) and gaze-vs-card-normal errors (°) of `p` over `frames`.
+fn head_and_gaze_errors(p: &mut GazePipeline, frames: &[StereoFrame]) -> (Vec<f64>, Vec<f64>) {
     let truth = replay_truth();
-    let mut p = pipeline(Profile::Light);
     let mut errors = Vec::new();
     let mut gaze_errors = Vec::new();
     p.with_workers(|p| {
-        for f in &frames {
+        for f in frames {
             let out = p.process(&f.left, &f.right, f.timestamp_us).unwrap();
             let t = &truth["frames"][f.frame_index as usize]["truth"];
             if let Some(head) = out.head {
@@ -40,6 +39,13 @@ fn faces_are_found_and_the_head_point_is_triangulated_within_15_mm() {
     });
     errors.sort_by(f64::total_cmp);
     gaze_errors.sort_by(f64::total_cmp);
+    (errors, gaze_errors)
+}
+
+#[test]
+fn faces_are_found_and_the_head_point_is_triangulated_within_15_mm() {
+    let frames = replay_frames(40);
+    let (errors, gaze_errors) = head_and_gaze_errors(&mut pipeline(Profile::Light), &frames);
     let median = errors[errors.len() / 2];
     println!(
         "head points: {}/40, median error {median:.1} mm, max {:.1} mm; gaze vs card normal: median {:.1}°",
@@ -49,6 +55,43 @@ fn faces_are_found_and_the_head_point_is_triangulated_within_15_mm() {
     );
     assert!(errors.len() >= 38, "head point in {} of 40 frames", errors.len());
     assert!(median < 15.0, "median head error {median} mm");
+}
+
+#[test]
+fn retinaface_can_replace_blazeface_as_the_detector() {
+    let frames = replay_frames(12);
+    let mut p = pipeline_with(PipelineConfig {
+        models_dir: repo().join("models"),
+        profile: Profile::Light,
+        detector: "retinaface_mnet025_640x360".into(),
+        tracking: false,
+        ..PipelineConfig::default()
+    });
+    let (errors, _) = head_and_gaze_errors(&mut p, &frames);
+    let median = errors[errors.len() / 2];
+    println!(
+        "RetinaFace, detecting every frame: head points {}/12, median error {median:.1} mm",
+        errors.len()
+    );
+    assert!(errors.len() >= 11, "head point in {} of 12 frames", errors.len());
+    assert!(median < 15.0, "median head error {median} mm");
+}
+
+#[test]
+fn a_spec_of_another_task_is_refused_as_the_detector() {
+    let config = PipelineConfig {
+        models_dir: repo().join("models"),
+        detector: "face_mesh_192".into(),
+        ..PipelineConfig::default()
+    };
+    let message = ModelSet::load(&config)
+        .err()
+        .expect("a mesh is no detector")
+        .to_string();
+    assert!(
+        message.contains("face_mesh_192") && message.contains("FaceDetection"),
+        "{message}"
+    );
 }
 
 #[test]

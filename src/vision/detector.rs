@@ -16,6 +16,7 @@ pub enum Detector {
 impl Detector {
     /// Wraps `net` in the decoder its spec names (`mediapipe_ssd` or `retinaface`).
     pub fn new(net: Network) -> Result<Self, InferError> {
+        net.spec().expect_task(crate::infer::Task::FaceDetection)?;
         let kind = net
             .spec()
             .decoder
@@ -26,7 +27,7 @@ impl Detector {
             Some("mediapipe_ssd") => Ok(Self::BlazeFace(BlazeFace::new(net)?)),
             Some("retinaface") => Ok(Self::RetinaFace(RetinaFace::new(net)?)),
             Some(other) => Err(net.spec().error(format!(
-                "[decoder] kind \"{other}\" is no face detector (mediapipe_ssd or retinaface)"
+                "[decoder] kind \"{other}\" is not a detector decoder (mediapipe_ssd or retinaface)"
             ))),
             None => Err(net.spec().error("[decoder] has no kind")),
         }
