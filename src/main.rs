@@ -224,16 +224,19 @@ impl BenchVariant {
         background_scan: true,
     };
 
-    fn label(config: &PipelineConfig) -> String {
+    fn label(pipeline: &GazePipeline) -> String {
+        let config = pipeline.config();
         let tracking = match (config.tracking, config.scans_in_background()) {
             (false, _) => "detect every frame",
             (true, true) => "tracking, background scan",
             (true, false) => "tracking, inline scan",
         };
-        let gaze = if config.parallel_gaze && config.workers > 1 {
-            "gaze on 2 threads"
-        } else {
-            "gaze on 1 thread"
+        let gaze = match (
+            config.parallel_gaze && config.workers > 1,
+            pipeline.gaze_threads(),
+        ) {
+            (false, _) => "gaze on 1 thread".to_owned(),
+            (true, n) => format!("gaze threads probed → {n}"),
         };
         format!("{} worker(s), {tracking}, {gaze}", config.workers)
     }
@@ -372,9 +375,9 @@ fn main() -> Result<()> {
                         background_scan: variant.background_scan,
                         ..base.clone()
                     };
-                    let label = format!("{profile:?}, {}", BenchVariant::label(&config));
                     let set = ModelSet::load(&config)?;
                     let mut pipeline = GazePipeline::new(config, calib.clone(), set)?;
+                    let label = format!("{profile:?}, {}", BenchVariant::label(&pipeline));
                     eprintln!("bench: {label}");
                     runs.push(nico_gaze::bench::bench_pipeline(
                         &label,

@@ -154,3 +154,19 @@ fn a_user_calibration_shifts_the_live_gaze_by_its_offset() {
     assert!(((b.yaw - a.yaw) - offset).abs() < 1e-9, "{} → {}", a.yaw, b.yaw);
     assert!((b.pitch - a.pitch).abs() < 1e-9);
 }
+
+#[test]
+fn the_small_eye_network_is_never_split_over_threads() {
+    let light = pipeline(Profile::Light);
+    assert_eq!(
+        light.gaze_threads(),
+        1,
+        "MPIIGaze runs ~1 ms: waking a pool costs more"
+    );
+    let off = pipeline_with(PipelineConfig {
+        models_dir: repo().join("models"),
+        parallel_gaze: false,
+        ..PipelineConfig::default()
+    });
+    assert_eq!(off.gaze_threads(), 1);
+}

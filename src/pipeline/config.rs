@@ -67,7 +67,8 @@ pub struct PipelineConfig {
     /// Worker threads: 2 runs the eyes in parallel on a 2-core board; 1 runs them in turn.
     pub workers: usize,
     /// Let tract split the gaze network's matrix products over `workers` threads (the eyes'
-    /// stages are done by then, so both cores are free for it).
+    /// stages are done by then, so both cores are free for it), if a start-up probe finds that
+    /// faster: it is for ResNet-18 (1.5×), not for the small MPIIGaze net.
     pub parallel_gaze: bool,
 }
 

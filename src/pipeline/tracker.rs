@@ -96,6 +96,7 @@ impl GazePipeline {
             .start_handler(|_| crate::alloc_count::set_thread_scope(crate::alloc_count::Scope::Ours))
             .build()
             .map_err(std::io::Error::other)?;
+        let mut gaze = gaze;
         let gaze_executor = if config.parallel_gaze && config.workers > 1 {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(config.workers)
@@ -103,7 +104,12 @@ impl GazePipeline {
                 .start_handler(|_| crate::alloc_count::set_thread_scope(crate::alloc_count::Scope::Tract))
                 .build()
                 .map_err(std::io::Error::other)?;
-            Executor::MultiThread(std::sync::Arc::new(pool))
+            let pool = Executor::MultiThread(std::sync::Arc::new(pool));
+            if threads_pay(&mut gaze, &pool) {
+                pool
+            } else {
+                Executor::SingleThread
+            }
         } else {
             Executor::SingleThread
         };
@@ -149,6 +155,14 @@ impl GazePipeline {
 
     pub fn gaze_model(&self) -> &str {
         self.gaze.name()
+    }
+
+    /// Threads the gaze network runs on (see `PipelineConfig::parallel_gaze`).
+    pub fn gaze_threads(&self) -> usize {
+        match &self.gaze_executor {
+            Executor::MultiThread(pool) => pool.current_num_threads(),
+            _ => 1,
+        }
     }
 
     /// Head pose (face model → left camera) of the last frame that got one; `None` after
@@ -386,6 +400,38 @@ impl GazePipeline {
         out.times.geometry_us += micros(start);
         Ok(())
     }
+}
+
+/// Single-thread run time below which the gaze network is never split (see [`threads_pay`]).
+const MIN_PARALLEL_MS: f64 = 10.0;
+
+/// The start-up probe: whether the gaze network runs clearly faster on `pool` than on one
+/// thread (median of 5 timed runs each, after a warm-up; decided once, logged). Networks under
+/// [`MIN_PARALLEL_MS`] stay on one thread whatever a back-to-back probe says: in the loop the
+/// pool's threads have gone to sleep between frames, and waking them costs more than a small
+/// network gains. A failing run says no: the same error then surfaces from the first frame.
+fn threads_pay(gaze: &mut GazeEstimator, pool: &Executor) -> bool {
+    let mut median_ms = |executor: Executor| -> Option<f64> {
+        multithread_tract_scope(executor, || {
+            gaze.time_network_ms().ok()?;
+            let mut times = [0.0; 5];
+            for t in &mut times {
+                *t = gaze.time_network_ms().ok()?;
+            }
+            times.sort_by(f64::total_cmp);
+            Some(times[2])
+        })
+    };
+    let (one, many) = (median_ms(Executor::SingleThread), median_ms(pool.clone()));
+    let pays = matches!((one, many), (Some(one), Some(many)) if one >= MIN_PARALLEL_MS && many < one * 0.8);
+    tracing::info!(
+        gaze = gaze.name(),
+        one_thread_ms = one.unwrap_or(f64::NAN),
+        pool_ms = many.unwrap_or(f64::NAN),
+        pays,
+        "gaze network threads probed"
+    );
+    pays
 }
 
 /// Whether the ray from `origin` along `direction` passes within `radius` of either eye (the left

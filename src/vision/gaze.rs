@@ -136,6 +136,14 @@ impl GazeEstimator {
         &self.net.spec().name
     }
 
+    /// Times one run of the network on whatever its input holds, ms (for the start-up probe
+    /// that decides how many threads it gets).
+    pub fn time_network_ms(&mut self) -> Result<f64, InferError> {
+        let start = std::time::Instant::now();
+        self.net.run()?;
+        Ok(start.elapsed().as_secs_f64() * 1e3)
+    }
+
     /// Gaze from the raw frame, its landmarks and the head pose (face model → camera).
     pub fn estimate(
         &mut self,
