@@ -406,28 +406,33 @@ impl GazePipeline {
 const MIN_PARALLEL_MS: f64 = 10.0;
 
 /// The start-up probe: whether the gaze network runs clearly faster on `pool` than on one
-/// thread (median of 5 timed runs each, after a warm-up; decided once, logged). Networks under
+/// thread (medians of 7 interleaved runs each, after a warm-up; decided once, logged). Networks under
 /// [`MIN_PARALLEL_MS`] stay on one thread whatever a back-to-back probe says: in the loop the
 /// pool's threads have gone to sleep between frames, and waking them costs more than a small
 /// network gains. A failing run says no: the same error then surfaces from the first frame.
 fn threads_pay(gaze: &mut GazeEstimator, pool: &Executor) -> bool {
-    let mut median_ms = |executor: Executor| -> Option<f64> {
-        multithread_tract_scope(executor, || {
-            gaze.time_network_ms().ok()?;
-            let mut times = [0.0; 5];
-            for t in &mut times {
-                *t = gaze.time_network_ms().ok()?;
-            }
-            times.sort_by(f64::total_cmp);
-            Some(times[2])
-        })
-    };
-    let (one, many) = (median_ms(Executor::SingleThread), median_ms(pool.clone()));
-    let pays = matches!((one, many), (Some(one), Some(many)) if one >= MIN_PARALLEL_MS && many < one * 0.8);
+    const PAIRS: usize = 7;
+    // Interleaved, so a stall of the (shared) machine hits both sides alike.
+    let mut run = |executor: &Executor| multithread_tract_scope(executor.clone(), || gaze.time_network_ms());
+    let mut times = [[0.0f64; PAIRS]; 2];
+    let probed = (|| -> Result<(), InferError> {
+        run(&Executor::SingleThread)?;
+        run(pool)?;
+        for k in 0..PAIRS {
+            times[0][k] = run(&Executor::SingleThread)?;
+            times[1][k] = run(pool)?;
+        }
+        Ok(())
+    })();
+    let [one, many] = times.map(|mut t| {
+        t.sort_by(f64::total_cmp);
+        t[PAIRS / 2]
+    });
+    let pays = probed.is_ok() && one >= MIN_PARALLEL_MS && many < one * 0.9;
     tracing::info!(
         gaze = gaze.name(),
-        one_thread_ms = one.unwrap_or(f64::NAN),
-        pool_ms = many.unwrap_or(f64::NAN),
+        one_thread_ms = one,
+        pool_ms = many,
         pays,
         "gaze network threads probed"
     );
