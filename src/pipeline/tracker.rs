@@ -414,17 +414,17 @@ fn threads_pay(gaze: &mut GazeEstimator, pool: &Executor) -> bool {
     const PAIRS: usize = 7;
     // Interleaved, so a stall of the (shared) machine hits both sides alike.
     let mut run = |executor: &Executor| multithread_tract_scope(executor.clone(), || gaze.time_network_ms());
-    let mut times = [[0.0f64; PAIRS]; 2];
+    let (mut single, mut split) = ([0.0f64; PAIRS], [0.0f64; PAIRS]);
     let probed = (|| -> Result<(), InferError> {
         run(&Executor::SingleThread)?;
         run(pool)?;
-        for k in 0..PAIRS {
-            times[0][k] = run(&Executor::SingleThread)?;
-            times[1][k] = run(pool)?;
+        for (one, many) in single.iter_mut().zip(&mut split) {
+            *one = run(&Executor::SingleThread)?;
+            *many = run(pool)?;
         }
         Ok(())
     })();
-    let [one, many] = times.map(|mut t| {
+    let [one, many] = [single, split].map(|mut t| {
         t.sort_by(f64::total_cmp);
         t[PAIRS / 2]
     });
