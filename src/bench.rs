@@ -152,6 +152,8 @@ pub struct PipelineBench {
     pub cpu_ms_per_frame: f64,
     pub rss_start_mib: f64,
     pub rss_end_mib: f64,
+    /// RSS sampled every [`RSS_SAMPLE_EVERY`] during the run, MiB: flat means fixed memory.
+    pub rss_trace_mib: Vec<f64>,
     /// All our allocations in the measured run, the buffers `run` sizes at its start included.
     pub ours_allocations: u64,
     pub tract_allocations_per_frame: f64,
@@ -241,6 +243,23 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for PacedCamera
     }
 }
 
+/// How often a long run's RSS is sampled.
+pub const RSS_SAMPLE_EVERY: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// Samples this process's RSS on a thread of its own (charged to nobody) until `stop` is set.
+fn sample_rss(stop: &std::sync::atomic::AtomicBool) -> Vec<f64> {
+    let mut trace = Vec::new();
+    let mut next = Instant::now() + RSS_SAMPLE_EVERY;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        if Instant::now() >= next {
+            trace.push(rss_mib());
+            next += RSS_SAMPLE_EVERY;
+        }
+    }
+    trace
+}
+
 /// Frames run through the loop before measuring.
 const WARMUP_FRAMES: u64 = 40;
 
@@ -281,7 +300,14 @@ pub fn bench_pipeline(
         max_frames: Some(count),
         status_every: std::time::Duration::from_secs(10),
     };
-    let mut stats = run(pipeline, source.as_mut(), &mut sink, &stop, options)?;
+    let sampling = std::sync::atomic::AtomicBool::new(false);
+    let (stats, rss_trace_mib) = std::thread::scope(|scope| {
+        let sampler = scope.spawn(|| sample_rss(&sampling));
+        let stats = run(pipeline, source.as_mut(), &mut sink, &stop, options);
+        sampling.store(true, std::sync::atomic::Ordering::Relaxed);
+        (stats, sampler.join().unwrap_or_default())
+    });
+    let mut stats = stats?;
     let used = alloc_count::snapshot() - before;
     let n = stats.frames.max(1) as f64;
     let ms = |w: &mut crate::pipeline::stats::LatencyWindow| {
@@ -304,6 +330,7 @@ pub fn bench_pipeline(
         cpu_ms_per_frame: (cpu_seconds() - cpu_start) * 1e3 / n,
         rss_start_mib,
         rss_end_mib: rss_mib(),
+        rss_trace_mib,
         ours_allocations: used.ours,
         tract_allocations_per_frame: used.tract as f64 / n,
     })
@@ -341,6 +368,23 @@ pub fn jitter_control(work_ms: f64, frames: u64, rate_hz: Option<f64>) -> (f64, 
         quantile(&times, 0.99),
         times.last().copied().unwrap_or(0.0),
     )
+}
+
+/// One line per run that lasted long enough to sample its RSS.
+pub fn rss_traces(runs: &[PipelineBench]) -> String {
+    let mut s = String::new();
+    for r in runs.iter().filter(|r| !r.rss_trace_mib.is_empty()) {
+        let trace: Vec<String> = r.rss_trace_mib.iter().map(|m| format!("{m:.0}")).collect();
+        s += &format!(
+            "RSS of {} every {} s, MiB: {:.0} (start) {} {:.0} (end)\n",
+            r.label,
+            RSS_SAMPLE_EVERY.as_secs(),
+            r.rss_start_mib,
+            trace.join(" "),
+            r.rss_end_mib
+        );
+    }
+    s
 }
 
 /// A Markdown table of pipeline runs.

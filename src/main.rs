@@ -389,6 +389,7 @@ fn main() -> Result<()> {
                 }
             }
             print!("{}", nico_gaze::bench::pipeline_table(&runs));
+            print!("{}", nico_gaze::bench::rss_traces(&runs));
             let control_ms = 10.0;
             let (p50, p99, max) = nico_gaze::bench::jitter_control(control_ms, frames.min(1000), rate);
             println!(
