@@ -88,6 +88,17 @@ pub fn recent_sizes_ours() -> [u64; 8] {
     std::array::from_fn(|k| OURS_SIZES[(next + k) % OURS_SIZES.len()].load(Ordering::Relaxed))
 }
 
+/// Bytes live on the heap now.
+pub fn live_bytes() -> i64 {
+    LIVE.load(Ordering::Relaxed)
+}
+
+/// Restarts the peak from what is live now, so a later [`Snapshot::peak_bytes`] is the peak
+/// of what ran in between.
+pub fn reset_peak() {
+    PEAK.store(LIVE.load(Ordering::Relaxed), Ordering::Relaxed);
+}
+
 /// Totals since start (all zero unless [`CountingAllocator`] is the global allocator).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Snapshot {

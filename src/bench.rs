@@ -19,6 +19,10 @@ pub struct ModelTiming {
     /// Heap allocations per inference (all inside tract), when the counting allocator is installed.
     pub allocations_per_run: f64,
     pub bytes_per_run: f64,
+    /// Heap the loaded network holds (weights, plan, state), MiB.
+    pub model_heap_mib: f64,
+    /// Peak heap a run needs on top of that (activations, scratch), MiB.
+    pub run_peak_mib: f64,
 }
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -79,7 +83,9 @@ pub fn bench_models(
         if !spec.name.contains(filter) {
             continue;
         }
+        let live_before = alloc_count::live_bytes();
         let mut net = Network::load(spec)?;
+        let model_heap_mib = (alloc_count::live_bytes() - live_before) as f64 / 1048576.0;
         for i in 0..net.spec().inputs().count() {
             fill_pattern(net.input_mut(i));
         }
@@ -87,6 +93,7 @@ pub fn bench_models(
             let timing = multithread_tract_scope(executor.clone(), || time_network(&mut net, warmup, runs))?;
             out.push(ModelTiming {
                 threads: *threads,
+                model_heap_mib,
                 ..timing
             });
         }
@@ -98,8 +105,10 @@ fn time_network(net: &mut Network, warmup: usize, runs: usize) -> Result<ModelTi
     for _ in 0..warmup {
         net.run()?;
     }
-    let before = alloc_count::snapshot();
     let mut times = Vec::with_capacity(runs);
+    let live = alloc_count::live_bytes();
+    alloc_count::reset_peak();
+    let before = alloc_count::snapshot();
     for _ in 0..runs {
         let start = Instant::now();
         net.run()?;
@@ -115,22 +124,26 @@ fn time_network(net: &mut Network, warmup: usize, runs: usize) -> Result<ModelTi
         p90_ms: quantile(&times, 0.9),
         allocations_per_run: used.tract as f64 / runs as f64,
         bytes_per_run: used.tract_bytes as f64 / runs as f64,
+        model_heap_mib: 0.0,
+        run_peak_mib: (used.peak_bytes - live) as f64 / 1048576.0,
     })
 }
 
 /// A Markdown table of timings.
 pub fn table(timings: &[ModelTiming]) -> String {
-    let mut s = String::from("| model | precision | threads | median ms | p90 ms | allocations/run | KiB allocated/run |\n|---|---|---|---|---|---|---|\n");
+    let mut s = String::from("| model | precision | threads | median ms | p90 ms | allocations/run | KiB allocated/run | model heap MiB | run peak MiB |\n|---|---|---|---|---|---|---|---|---|\n");
     for t in timings {
         s += &format!(
-            "| {} | {} | {} | {:.2} | {:.2} | {:.0} | {:.0} |\n",
+            "| {} | {} | {} | {:.2} | {:.2} | {:.0} | {:.0} | {:.1} | {:.1} |\n",
             t.name,
             t.precision,
             t.threads,
             t.median_ms,
             t.p90_ms,
             t.allocations_per_run,
-            t.bytes_per_run / 1024.0
+            t.bytes_per_run / 1024.0,
+            t.model_heap_mib,
+            t.run_peak_mib
         );
     }
     s
