@@ -64,6 +64,9 @@ enum Command {
         /// Write the image annotated with boxes, landmarks and gaze arrows here (PNG).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Skip the iris landmarks (models/iris_64).
+        #[arg(long)]
+        no_iris: bool,
         #[command(flatten)]
         pipeline: PipelineArgs,
     },
@@ -421,6 +424,7 @@ fn main() -> Result<()> {
             image,
             calib,
             out,
+            no_iris,
             pipeline,
         } => {
             use nico_gaze::pipeline::single;
@@ -431,7 +435,15 @@ fn main() -> Result<()> {
             };
             let config = pipeline.config(Profile::Accurate)?;
             let mut set = ModelSet::load(&config).context("a model is missing or does not match its spec")?;
-            let results = single::infer_image(&mut set, &img, &camera)?;
+            let mut iris = if no_iris {
+                None
+            } else {
+                let spec = nico_gaze::infer::ModelSpec::load(&config.models_dir.join("iris_64.toml"))?;
+                Some(nico_gaze::vision::iris::IrisLandmarker::new(
+                    nico_gaze::infer::Network::load(spec)?,
+                )?)
+            };
+            let results = single::infer_image(&mut set, iris.as_mut(), &img, &camera)?;
             println!(
                 "{}: {} face(s), {}×{} px",
                 image.display(),

@@ -68,6 +68,10 @@ fn infer_prints_the_gaze_and_writes_an_annotated_png() {
     println!("{stdout}{}", String::from_utf8_lossy(&run.stderr));
     assert!(run.status.success());
     assert!(stdout.contains("1 face(s)"));
+    assert!(
+        stdout.contains("; irises ("),
+        "iris landmarks are printed: {stdout}"
+    );
     let line = stdout
         .lines()
         .find(|l| l.contains("gaze yaw"))

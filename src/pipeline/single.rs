@@ -5,7 +5,14 @@ use super::ModelSet;
 use crate::geometry::{gaze::YawPitch, Camera, ImageSize, Pinhole, Pose, RadialTangential};
 use crate::image::RgbImage;
 use crate::infer::InferError;
-use crate::vision::{annotate, face_mesh::Landmarks, gaze::Gaze, head_pose, Face};
+use crate::vision::{
+    annotate,
+    face_mesh::Landmarks,
+    gaze::Gaze,
+    head_pose,
+    iris::{Iris, IrisLandmarker},
+    Face,
+};
 use nalgebra::Point2;
 use std::fmt;
 
@@ -26,14 +33,17 @@ pub fn default_camera(width: u32, height: u32) -> Camera {
 pub struct FaceResult {
     pub face: Face,
     pub landmarks: Option<Landmarks>,
+    /// Irises of the eye on the image left and right, when an iris model was given.
+    pub irises: Option<[Iris; 2]>,
     /// Face model → camera.
     pub head: Option<Pose>,
     pub gaze: Option<Gaze>,
 }
 
-/// Runs every detected face in `image` through mesh, head pose and gaze.
+/// Runs every detected face in `image` through mesh, head pose and gaze (and irises, with `iris`).
 pub fn infer_image(
     models: &mut ModelSet,
+    mut iris: Option<&mut IrisLandmarker>,
     image: &RgbImage,
     camera: &Camera,
 ) -> Result<Vec<FaceResult>, InferError> {
@@ -43,12 +53,16 @@ pub fn infer_image(
         let mut result = FaceResult {
             face,
             landmarks: None,
+            irises: None,
             head: None,
             gaze: None,
         };
         let mesh = &mut models.meshes[0];
         let mut landmarks = Landmarks::default();
         if mesh.landmarks(image, &mesh.detection_roi(&face), &mut landmarks)? {
+            if let Some(iris) = iris.as_deref_mut() {
+                result.irises = Some(iris.locate(image, &landmarks)?);
+            }
             if let Ok(fit) = head_pose::estimate(camera, &models.face_model, &landmarks, None) {
                 result.head = Some(fit.camera_from_object);
                 result.gaze =
@@ -76,6 +90,9 @@ pub fn annotate(image: &mut RgbImage, camera: &Camera, results: &[FaceResult]) {
                 annotate::dot(image, l.pixel(i), 0, [0, 255, 255]);
             }
         }
+        for iris in r.irises.iter().flatten() {
+            annotate::circle(image, iris.centre, iris.radius_px, [255, 0, 255]);
+        }
         for k in r.face.keypoints {
             annotate::dot(image, Point2::new(k.x as f64, k.y as f64), 2, [255, 255, 0]);
         }
@@ -101,6 +118,13 @@ impl fmt::Display for FaceResult {
         };
         let eyes = l.eye_midpoint();
         write!(f, "; eye midpoint ({:.1}, {:.1}) px", eyes.x, eyes.y)?;
+        if let Some([a, b]) = &self.irises {
+            write!(
+                f,
+                "; irises ({:.1}, {:.1}) r {:.1} and ({:.1}, {:.1}) r {:.1} px",
+                a.centre.x, a.centre.y, a.radius_px, b.centre.x, b.centre.y, b.radius_px
+            )?;
+        }
         let Some(head) = &self.head else {
             return write!(f, "; no head pose");
         };

@@ -99,3 +99,15 @@ pub fn arrow(image: &mut RgbImage, from: Point2<f64>, to: Point2<f64>, colour: [
         line(image, to, to + side, 3, colour);
     }
 }
+
+/// A circle outline of `radius` pixels (an iris).
+pub fn circle(image: &mut RgbImage, centre: Point2<f64>, radius: f64, colour: [u8; 3]) {
+    if !(radius.is_finite() && radius > 0.0) {
+        return;
+    }
+    let steps = (radius * 8.0).clamp(16.0, 1e4) as usize;
+    for i in 0..steps {
+        let (s, c) = (i as f64 / steps as f64 * std::f64::consts::TAU).sin_cos();
+        dot(image, centre + nalgebra::Vector2::new(c, s) * radius, 0, colour);
+    }
+}

@@ -9,6 +9,7 @@ pub mod detector;
 pub mod face_mesh;
 pub mod gaze;
 pub mod head_pose;
+pub mod iris;
 pub mod normalise;
 pub mod retinaface;
 
