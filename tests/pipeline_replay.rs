@@ -94,13 +94,16 @@ fn a_spec_of_another_task_is_refused_as_the_detector() {
     );
 }
 
-#[test]
-fn int8_eth_xgaze_stays_within_a_degree_of_f32_on_real_faces() {
+/// Angles (°) between the gaze directions of two ETH-XGaze variants over 20 real-pixel faces of
+/// the bundled stream, each from the same head pose.
+fn gaze_differences(a: &str, b: &str) -> Vec<f64> {
     let root = repo();
     let net =
         |n: &str| Network::load(ModelSpec::load(&root.join(format!("models/{n}.toml"))).unwrap()).unwrap();
-    let mut f32_model = GazeEstimator::new(net("ethxgaze_resnet18_f32")).unwrap();
-    let mut int8_model = GazeEstimator::new(net("ethxgaze_resnet18_int8")).unwrap();
+    let (mut model_a, mut model_b) = (
+        GazeEstimator::new(net(a)).unwrap(),
+        GazeEstimator::new(net(b)).unwrap(),
+    );
     let face_model = FaceModel::load(&root.join("models/face_model_mediapipe468.json")).unwrap();
     let frames = replay_frames(40);
     let mut p = pipeline(Profile::Light);
@@ -111,20 +114,30 @@ fn int8_eth_xgaze_stays_within_a_degree_of_f32_on_real_faces() {
         let Some(pose) = p.head_pose().copied() else {
             continue;
         };
-        let a = f32_model.estimate(&f.left, &camera, &face_model, &pose).unwrap();
-        let b = int8_model.estimate(&f.left, &camera, &face_model, &pose).unwrap();
-        if let (Some(a), Some(b), true) = (a, b, out.face) {
-            diffs.push(angular_error_3d_deg(&a.direction, &b.direction));
+        let ga = model_a.estimate(&f.left, &camera, &face_model, &pose).unwrap();
+        let gb = model_b.estimate(&f.left, &camera, &face_model, &pose).unwrap();
+        if let (Some(ga), Some(gb), true) = (ga, gb, out.face) {
+            diffs.push(angular_error_3d_deg(&ga.direction, &gb.direction));
         }
     }
     let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
     let max = diffs.iter().copied().fold(0.0, f64::max);
     println!(
-        "int8 vs f32 over {} faces: mean {mean:.2}°, max {max:.2}°",
+        "{b} vs {a} over {} faces: mean {mean:.2}°, max {max:.2}°",
         diffs.len()
     );
     assert!(diffs.len() >= 20);
-    assert!(mean < 1.0, "mean {mean}°");
+    diffs
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn int8_eth_xgaze_stays_within_a_degree_of_f32_on_real_faces() {
+    let diffs = gaze_differences("ethxgaze_resnet18_f32", "ethxgaze_resnet18_int8");
+    assert!(mean(&diffs) < 1.0, "mean {}°", mean(&diffs));
 }
 
 #[test]
