@@ -101,6 +101,13 @@ pub fn fill_from_roi(
     });
 }
 
+/// Fills a square `size`×`size` NCHW tensor from a square ROI (mesh, iris), with up to 3×3
+/// samples per tensor pixel once the ROI is at least twice the tensor's size.
+pub fn fill_square(image: &RgbImage, roi: &Roi, size: usize, norm: &PixelNormalisation, dst: &mut [f32]) {
+    let supersample = ((roi.height.abs() / size as f64).floor() as u32).clamp(1, 3);
+    fill_from_roi(image, roi, size, size, supersample, norm, dst);
+}
+
 /// Fills an NCHW tensor with a caller-defined sampler giving the RGB value of tensor pixel (x, y).
 pub fn fill_mapped(
     width: usize,

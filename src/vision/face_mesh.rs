@@ -2,7 +2,7 @@
 //! from a detection (first frame) or from the previous landmarks (tracking, as MediaPipe does).
 
 use super::{
-    crop::{fill_from_roi, PixelNormalisation, Roi},
+    crop::{fill_square, PixelNormalisation, Roi},
     Face,
 };
 use crate::image::RgbImage;
@@ -124,16 +124,7 @@ impl FaceMesh {
         roi: &Roi,
         out: &mut Landmarks,
     ) -> Result<bool, InferError> {
-        let supersample = ((roi.width / self.size as f64).floor() as u32).clamp(1, 3);
-        fill_from_roi(
-            image,
-            roi,
-            self.size,
-            self.size,
-            supersample,
-            &self.norm,
-            self.net.input_mut(0),
-        );
+        fill_square(image, roi, self.size, &self.norm, self.net.input_mut(0));
         self.net.run()?;
         let raw = self.net.output(0);
         let scale = self.options.coordinate_scale;

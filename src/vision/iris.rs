@@ -4,7 +4,7 @@
 //! image right is fed mirrored, as the model was trained on one eye only.
 
 use super::{
-    crop::{fill_from_roi, PixelNormalisation, Roi},
+    crop::{fill_square, PixelNormalisation, Roi},
     face_mesh::{Landmarks, LEFT_IMAGE_EYE, RIGHT_IMAGE_EYE},
 };
 use crate::image::RgbImage;
@@ -82,16 +82,7 @@ impl IrisLandmarker {
     }
 
     fn run(&mut self, image: &RgbImage, roi: &Roi) -> Result<Iris, InferError> {
-        let supersample = ((roi.height / self.size as f64).floor() as u32).clamp(1, 3);
-        fill_from_roi(
-            image,
-            roi,
-            self.size,
-            self.size,
-            supersample,
-            &self.norm,
-            self.net.input_mut(0),
-        );
+        fill_square(image, roi, self.size, &self.norm, self.net.input_mut(0));
         self.net.run()?;
         let (raw, stride, scale) = (
             self.net.output(1),
