@@ -86,7 +86,7 @@ impl GazePipeline {
             detectors: [dl, dr],
             scouts,
             meshes: [ml, mr],
-            gaze,
+            mut gaze,
             face_model,
         } = models;
         let scout = scouts.map(Scout::spawn).transpose()?;
@@ -96,7 +96,6 @@ impl GazePipeline {
             .start_handler(|_| crate::alloc_count::set_thread_scope(crate::alloc_count::Scope::Ours))
             .build()
             .map_err(std::io::Error::other)?;
-        let mut gaze = gaze;
         let gaze_executor = if config.parallel_gaze && config.workers > 1 {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(config.workers)
@@ -204,10 +203,7 @@ impl GazePipeline {
             timestamp_us,
             ..FrameOutcome::default()
         };
-        let scan = match self.scout.as_mut().and_then(Scout::poll) {
-            Some(scan) => Some(scan?),
-            None => None,
-        };
+        let scan = self.scout.as_mut().and_then(Scout::poll).transpose()?;
         let tracked =
             self.config.tracking && self.perceive_by_tracking(left, right, scan.as_ref(), &mut out)?;
         if !tracked && !self.perceive_by_detection(left, right, &mut out)? {
