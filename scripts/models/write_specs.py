@@ -42,9 +42,9 @@ GAZE_WARNING = ("NON-COMMERCIAL RESEARCH DATA: these weights were trained on {ds
                 "without clearing this.")
 
 def cmd(script: str, venv: str = "NICO_VENV_TORCH") -> str:
-    default = {"NICO_VENV_TORCH": "/work/venv-torch", "NICO_VENV_MODELS": "/work/venv-models"}[venv]
-    return (f"${venv}/bin/python scripts/models/{script}  (venv default {default}; everything, venvs included: "
-            f"bash scripts/models/convert_all.sh)")
+    name = {"NICO_VENV_TORCH": "torch", "NICO_VENV_MODELS": "models"}[venv]
+    return (f"${venv}/bin/python scripts/models/{script}  (venv default .venv/{name}, made by bash "
+            f"scripts/venv.sh {name}; everything, venvs included: bash scripts/models/convert_all.sh)")
 
 
 CONVERT_TFLITE = cmd("convert_mediapipe.py", "NICO_VENV_MODELS")
