@@ -12,7 +12,7 @@ uses numpy 1's np.math, restored as the standard math module.
 The mesh landmarks are the ones of tests/fixtures/models/gaze_normalisation_hopper.json, so the
 Rust test checks the iris stage alone. Writes tests/fixtures/models/iris_hopper.json.
 
-Usage: $NICO_VENV_MODELS/bin/python scripts/models/make_iris_reference.py
+Usage (the models venv, bash scripts/venv.sh models): .venv/models/bin/python scripts/models/make_iris_reference.py
 """
 import json
 import pathlib

@@ -6,7 +6,7 @@ letterboxed into 640x360 by export_retinaface.letterbox_bgr), decodes them with 
 PriorBox / decode / decode_landm / py_cpu_nms (alignment.py, cfg_mnet), keeps scores >= 0.5,
 maps back to hopper.png pixels and writes tests/fixtures/models/retinaface_hopper.json.
 
-Run in the torch venv: /work/venv-torch/bin/python scripts/models/make_retinaface_reference.py
+Run in the torch venv (bash scripts/venv.sh torch): .venv/torch/bin/python scripts/models/make_retinaface_reference.py
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ test that feeds a uniform image knows the exact tensor. Writes, next to the Rust
 
 Decoding as the published L2CS pipeline: sum(softmax(logits) * idx) * 4 - 180, idx = 0..89.
 
-Run: /work/venv-models/bin/python scripts/models/make_tiny_l2cs.py
+Run in the models venv (bash scripts/venv.sh models): .venv/models/bin/python scripts/models/make_tiny_l2cs.py
 """
 from __future__ import annotations
 

@@ -253,7 +253,7 @@ mod tests {
 
         let fatal = || -> Result<MemorySource, CaptureError> {
             Err(CaptureError::NotACamera {
-                path: PathBuf::from("/tmp/x"),
+                path: PathBuf::from("not-a-camera"),
                 reason: "ENOTTY".into(),
             })
         };
