@@ -32,6 +32,7 @@ fn board_image(size: ImageSize) -> image::GrayImage {
     );
     let scene = Scene {
         patches: vec![board_patch(layout, 24.0, camera_from_board)],
+        heads: Vec::new(),
         background: [0.45, 0.45, 0.47],
     };
     render(

@@ -9,7 +9,7 @@ use nico_gaze::geometry::{ImageSize, Pose};
 use nico_gaze::sim::{
     face::FacePhoto,
     scene::{render, Supersampling},
-    stage::{head_position, Person, Stage},
+    stage::{head_position, Form, Person, Stage},
 };
 use std::path::PathBuf;
 
@@ -26,6 +26,7 @@ fn bench(c: &mut Criterion) {
             head: head_position(&calib, &Vector3::zeros()),
             target: 7,
             glasses: true,
+            form: Form::Head,
         };
         let (scene, _) = stage.shot(&person).expect("visible head");
         group.bench_function(format!("left_eye_{w}x{h}"), |b| {

@@ -24,7 +24,7 @@ use nico_gaze::sim::{
     photometric::Photometric,
     raytable::RayTable,
     scene::{render, Scene, Supersampling},
-    stage::Stage,
+    stage::{Form, Stage},
     stream::{write_stream, StreamSpec},
 };
 use std::path::{Path, PathBuf};
@@ -109,6 +109,7 @@ fn corner_errors(camera: &Camera, photometric: Photometric, n: u32) -> (f64, f64
     for (i, pose) in sample_poses(&rig, &spec, 11).unwrap().into_iter().enumerate() {
         let scene = Scene {
             patches: vec![board_patch(spec.layout, spec.margin_mm, pose)],
+            heads: Vec::new(),
             background: [0.45, 0.45, 0.47],
         };
         let linear = render(&scene, &Pose::identity(), &rays, Supersampling::default());
@@ -295,6 +296,7 @@ fn plane_from_a_rendered_display_is_within_2_mm_and_a_tenth_of_a_degree() {
         fps: 10.0,
         dwell_frames: 8,
         glasses: false,
+        form: Form::Card,
     };
     write_stream(&stage, &photo, &spec, &OutputSettings::default(), &dir).unwrap();
     let out = dir.join("with-plane.toml");

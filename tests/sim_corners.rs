@@ -74,6 +74,7 @@ fn fixture_path(name: &str) -> PathBuf {
 fn rendered(case: &Case) -> image::GrayImage {
     let scene = Scene {
         patches: vec![board_patch(LAYOUT, MARGIN_MM, case.camera_from_board)],
+        heads: Vec::new(),
         background: [0.45, 0.45, 0.47],
     };
     let img = render(

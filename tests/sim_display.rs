@@ -15,7 +15,7 @@ use nico_gaze::sim::{
     image::PixelFormat,
     raytable::RayTable,
     scene::{render, Scene, Supersampling},
-    stage::{display_patch, head_position, Person, Stage},
+    stage::{display_patch, head_position, Form, Person, Stage},
     texture::digit_cell,
 };
 use std::path::PathBuf;
@@ -44,6 +44,7 @@ fn digits_are_the_layout_numbers_in_their_squares() {
     ));
     let scene = Scene {
         patches: vec![display_patch(&table, grid)],
+        heads: Vec::new(),
         background: [0.5; 3],
     };
     let img = render(
@@ -99,6 +100,7 @@ fn target_centres_in_the_truth_are_the_target_squares_in_the_image() {
         head: head_position(&calib, &Vector3::zeros()),
         target: 7,
         glasses: false,
+        form: Form::Card,
     };
     let (scene, truth) = stage.shot(&person).unwrap();
     let images = stage.render_pair(&scene, Supersampling::default());

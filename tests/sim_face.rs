@@ -49,6 +49,7 @@ fn the_photo_is_mapped_onto_the_card_geometry() {
         };
         let scene = Scene {
             patches: vec![card.patch(&face, false).unwrap()],
+            heads: Vec::new(),
             background: [0.0, 1.0, 0.0],
         };
         let rendered = render(
@@ -120,6 +121,7 @@ fn glasses_frames_are_drawn_around_the_eyes() {
     let render_with = |glasses: bool| {
         let scene = Scene {
             patches: vec![card.patch(&face, glasses).unwrap()],
+            heads: Vec::new(),
             background: [0.0; 3],
         };
         render(

@@ -55,6 +55,7 @@ fn mei_edges_curve_as_projected() {
     );
     let scene = Scene {
         patches: vec![board_patch(LAYOUT, 20.0, pose)],
+        heads: Vec::new(),
         background: [0.5; 3],
     };
     let img = render(

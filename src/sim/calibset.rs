@@ -205,6 +205,7 @@ pub fn write_calib_set(
     for (index, pose) in sample_poses(rig, spec, out.seed)?.into_iter().enumerate() {
         let scene = Scene {
             patches: vec![board_patch(spec.layout, spec.margin_mm, pose)],
+            heads: Vec::new(),
             background: ROOM,
         };
         let images = [

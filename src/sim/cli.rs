@@ -7,7 +7,7 @@ use super::image::{FileFormat, PixelFormat};
 use super::output::OutputSettings;
 use super::photometric::Photometric;
 use super::scene::Supersampling;
-use super::stage::Stage;
+use super::stage::{Form, Stage};
 use super::stream::{write_stream, StreamSpec};
 use super::SimError;
 use crate::calib::Calibration;
@@ -28,6 +28,9 @@ pub enum SimCommand {
         sessions: u32,
         #[arg(long, default_value_t = 1)]
         pairs_per_target: u32,
+        /// How the people are rendered: `head` (3D heads, eyes on the target) or `card`.
+        #[arg(long, default_value = "head")]
+        form: Form,
     },
     /// Stereo calibration images of a checkerboard in random poses, with truth.json.
     CalibSet {
@@ -57,6 +60,9 @@ pub enum SimCommand {
         dwell_frames: u32,
         #[arg(long)]
         glasses: bool,
+        /// How the person is rendered: `head` (3D head, eyes on the target) or `card` (flat photo).
+        #[arg(long, default_value = "head")]
+        form: Form,
     },
 }
 
@@ -112,6 +118,7 @@ pub fn run(command: &SimCommand) -> Result<String, SimError> {
             photos,
             sessions,
             pairs_per_target,
+            form,
         } => {
             let stage = Stage::new(&Calibration::load(&common.calib)?, common.size())?;
             let photos = photos
@@ -121,6 +128,7 @@ pub fn run(command: &SimCommand) -> Result<String, SimError> {
             let spec = DatasetSpec {
                 sessions: *sessions,
                 pairs_per_target: *pairs_per_target,
+                form: *form,
                 ..Default::default()
             };
             let index = write_dataset(&stage, &photos, &spec, &common.settings(), &common.out)?;
@@ -171,6 +179,7 @@ pub fn run(command: &SimCommand) -> Result<String, SimError> {
             fps,
             dwell_frames,
             glasses,
+            form,
         } => {
             let stage = Stage::new(&Calibration::load(&common.calib)?, common.size())?;
             let photo = FacePhoto::load(photo)?;
@@ -179,6 +188,7 @@ pub fn run(command: &SimCommand) -> Result<String, SimError> {
                 fps: *fps,
                 dwell_frames: *dwell_frames,
                 glasses: *glasses,
+                form: *form,
             };
             let manifest = write_stream(&stage, &photo, &spec, &common.settings(), &common.out)?;
             Ok(format!(

@@ -6,7 +6,7 @@
 use super::face::FacePhoto;
 use super::output::{create_dir, read_json, write_json, OutputSettings};
 use super::rng::SplitMix64;
-use super::stage::{head_position, Person, Stage};
+use super::stage::{head_position, Form, Person, Stage};
 use super::truth::SceneTruth;
 use super::SimError;
 use nalgebra::Vector3;
@@ -26,6 +26,7 @@ pub struct DatasetSpec {
     pub session_spread_mm: f64,
     /// Per-pair head jitter (mm, per axis).
     pub jitter_mm: f64,
+    pub form: Form,
 }
 
 impl Default for DatasetSpec {
@@ -35,6 +36,7 @@ impl Default for DatasetSpec {
             pairs_per_target: 1,
             session_spread_mm: 80.0,
             jitter_mm: 8.0,
+            form: Form::Head,
         }
     }
 }
@@ -124,6 +126,7 @@ pub fn write_dataset(
                         head,
                         target,
                         glasses: target >= GLASSES_FROM_TARGET,
+                        form: spec.form,
                     };
                     let (scene, truth) = stage.shot(&person)?;
                     let images = stage.render_pair(&scene, out.supersampling);

@@ -1,8 +1,9 @@
-//! Faces: a real photograph on a flat "head card" placed at the person's head point and turned
-//! to face the target. For a subject looking into the photographer's lens, the card normal is the
-//! gaze direction; that approximation ignores eye-in-head rotation and the face's relief (see
-//! `truth::SceneTruth::gaze_dir`).
+//! Faces from real photographs, in two forms: the 3D head built from the photo's face mesh
+//! (`head::HeadModel`, when `<name>.mesh.json` lies beside the photo), whose eyes turn to the
+//! target, and the older flat "head card" turned to face the target, whose gaze truth holds only
+//! as far as the photo's subject looked into the lens (see `truth::SceneTruth::gaze_dir`).
 
+use super::head::{FaceScan, HeadModel};
 use super::image::load;
 use super::scene::Patch;
 use super::texture::{Glasses, Photo, Texture};
@@ -35,6 +36,10 @@ pub struct FacePhoto {
     pub image_right_eye_px: [f64; 2],
     plain: Arc<Photo>,
     glasses: Arc<Photo>,
+    /// The drawn glasses, in card mm (= head-frame x, y near the eyes).
+    pub glasses_drawn: Option<Glasses>,
+    /// The 3D head, when the photo's face mesh was measured.
+    pub head: Option<Arc<HeadModel>>,
 }
 
 impl FacePhoto {
@@ -86,6 +91,17 @@ impl FacePhoto {
             }),
             ..plain.clone()
         };
+        let glasses_drawn = glasses.glasses;
+        let scan_path = eyes_file.with_extension("mesh.json");
+        let plain = Arc::new(plain);
+        let head = match scan_path.exists() {
+            true => Some(Arc::new(HeadModel::new(
+                Arc::clone(&plain),
+                &FaceScan::load(&scan_path)?,
+                mm_per_px,
+            )?)),
+            false => None,
+        };
         Ok(Self {
             name: path
                 .file_stem()
@@ -93,8 +109,10 @@ impl FacePhoto {
             path,
             image_left_eye_px: l,
             image_right_eye_px: r,
-            plain: Arc::new(plain),
+            plain,
             glasses: Arc::new(glasses),
+            glasses_drawn,
+            head,
         })
     }
 

@@ -3,7 +3,9 @@
 //!
 //! - [`raytable`]: per-pixel bearings of a camera, cached; [`scene`]: patches and the renderer;
 //!   [`texture`] and [`font`]: analytic checkerboards, the numbered display, photos.
-//! - [`face`]: photo head cards; [`stage`]: the NICO scene (table, display, person) and its truth
+//! - [`face`]: face photos; [`head`]: 3D heads from their face meshes, with eyes that turn and
+//!   lids that follow ([`mesh`]: triangle meshes; [`eyehead`]: the eye–head split of a gaze
+//!   shift); also flat photo head cards; [`stage`]: the NICO scene (table, display, person) and its truth
 //!   ([`truth`]).
 //! - [`photometric`]: blur, vignetting, noise, gamma, JPEG; [`image`]: frames and files.
 //! - Writers with loaders: [`dataset`] (the paper's layout), [`calibset`] (stereo calibration
@@ -12,9 +14,12 @@
 pub mod calibset;
 pub mod cli;
 pub mod dataset;
+pub mod eyehead;
 pub mod face;
 pub mod font;
+pub mod head;
 pub mod image;
+pub mod mesh;
 pub mod output;
 pub mod photometric;
 pub mod raytable;

@@ -1,7 +1,9 @@
-//! Scenes of textured planar patches and the ray caster that renders them through a camera's
-//! [`RayTable`]: per sample, the nearest patch hit (ray–plane intersection within its bounds)
-//! gives the texture colour; pixels are box-filtered over a grid of sub-pixel samples.
+//! Scenes of textured planar patches and 3D heads, and the ray caster that renders them through
+//! a camera's [`RayTable`]: per sample, the nearest hit (ray–plane intersection within a patch's
+//! bounds, or a head's surfaces) gives the colour; pixels are box-filtered over a grid of
+//! sub-pixel samples.
 
+use super::head::PosedHead;
 use super::image::LinearImage;
 use super::raytable::{interpolate, RayTable};
 use super::texture::{Rgb, Texture};
@@ -22,6 +24,7 @@ pub struct Patch {
 #[derive(Debug, Clone)]
 pub struct Scene {
     pub patches: Vec<Patch>,
+    pub heads: Vec<PosedHead>,
     /// Colour of rays that hit nothing (the room).
     pub background: Rgb,
 }
@@ -92,9 +95,34 @@ impl<'a> Placed<'a> {
     }
 }
 
+/// A head seen from one camera: the ray's origin and rotation into the head frame.
+struct PlacedHead<'a> {
+    origin: [f32; 3],
+    rotation: [[f32; 3]; 3],
+    head: &'a PosedHead,
+}
+
+impl<'a> PlacedHead<'a> {
+    fn new(head: &'a PosedHead, camera_from_world: &Pose) -> Self {
+        let head_from_camera = (camera_from_world * head.world_from_head).inverse();
+        let m = head_from_camera.rotation.to_rotation_matrix();
+        Self {
+            origin: f32x3(&head_from_camera.translation.vector),
+            rotation: std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)] as f32)),
+            head,
+        }
+    }
+
+    fn trace(&self, d: &[f32; 3]) -> Option<(f32, Rgb)> {
+        let dh = self.rotation.map(|row| dot(&row, d));
+        self.head.trace(&self.origin, &dh)
+    }
+}
+
 /// One camera's view of a scene, ready to sample.
 struct View<'a> {
     placed: Vec<Placed<'a>>,
+    heads: Vec<PlacedHead<'a>>,
     background: Rgb,
 }
 
@@ -116,10 +144,15 @@ impl View<'_> {
                 best = Some((t, p, u, v));
             }
         }
-        match best {
-            Some((_, p, u, v)) => p.texture.sample(u, v),
-            None => self.background,
+        let mut colour = best.map(|(t, p, u, v)| (t, p.texture.sample(u, v)));
+        for head in &self.heads {
+            if let Some((t, c)) = head.trace(d) {
+                if colour.is_none_or(|(best_t, _)| t < best_t) {
+                    colour = Some((t, c));
+                }
+            }
         }
+        colour.map_or(self.background, |(_, c)| c)
     }
 
     fn grid(&self, corners: &[[f32; 3]; 4], n: u32) -> Rgb {
@@ -152,6 +185,11 @@ pub fn render(
             .patches
             .iter()
             .map(|p| Placed::new(p, camera_from_world))
+            .collect(),
+        heads: scene
+            .heads
+            .iter()
+            .map(|h| PlacedHead::new(h, camera_from_world))
             .collect(),
         background: scene.background,
     };
@@ -249,6 +287,7 @@ mod tests {
                 square(200.0, 60.0, [0.0, 1.0, 0.0]),
                 square(100.0, 15.0, [1.0, 0.0, 0.0]),
             ],
+            heads: Vec::new(),
             background: [0.0, 0.0, 1.0],
         };
         let img = render(&scene, &Pose::identity(), &rays, Supersampling::Fixed(4));
@@ -265,6 +304,7 @@ mod tests {
         let rays = camera(20, 20, 10.0);
         let scene = Scene {
             patches: vec![square(100.0, 25.0, [1.0; 3])],
+            heads: Vec::new(),
             background: [0.0; 3],
         };
         for ss in [Supersampling::Fixed(4), Supersampling::Adaptive(4)] {
@@ -282,6 +322,7 @@ mod tests {
         let rays = camera(8, 8, 4.0);
         let scene = Scene {
             patches: vec![square(-100.0, 1000.0, [1.0; 3])],
+            heads: Vec::new(),
             background: [0.25; 3],
         };
         let img = render(&scene, &Pose::identity(), &rays, Supersampling::Adaptive(4));

@@ -1,13 +1,16 @@
 //! The NICO scene of the paper's protocol: the table, the numbered display lying on it in the
-//! calibrated plane, and a person's head card opposite the robot looking at one target. Builds
-//! the scene and its truth; renders both eyes through cached ray tables.
+//! calibrated plane, and a person opposite the robot looking at one target — a 3D head whose
+//! eyes fixate the target (the head turned part of the way, `eyehead`), or a flat head card.
+//! Builds the scene and its truth; renders both eyes through cached ray tables.
 
+use super::eyehead::head_facing;
 use super::face::{FacePhoto, HeadCard};
+use super::head::world_from_head;
 use super::image::LinearImage;
 use super::raytable::RayTable;
 use super::scene::{render, Patch, Scene, Supersampling};
 use super::texture::{Board, Texture};
-use super::truth::{px, PoseJson, SceneTruth, ViewTruth};
+use super::truth::{px, EyesTruth, PoseJson, SceneTruth, ViewTruth};
 use super::SimError;
 use crate::calib::Calibration;
 use crate::geometry::table::{GridLayout, TablePlane};
@@ -86,7 +89,34 @@ pub struct Person<'a> {
     pub head: Point3<f64>,
     pub target: u8,
     pub glasses: bool,
+    pub form: Form,
 }
+
+/// How a person is rendered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Form {
+    /// The photo's 3D head with turning eyes: gaze truth from geometry.
+    #[default]
+    Head,
+    /// The photo on a flat card turned to the target (the first simulator's people).
+    Card,
+}
+
+impl std::str::FromStr for Form {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "head" => Ok(Form::Head),
+            "card" => Ok(Form::Card),
+            _ => Err(format!("unknown person form {s:?} (head or card)")),
+        }
+    }
+}
+
+/// A light above the robot's head (mm above the camera midpoint, along the table's up): the
+/// corneal highlight's source.
+const LIGHT_ABOVE_MM: f64 = 600.0;
 
 impl Stage {
     /// `size` resamples both cameras (e.g. to 4K); `None` keeps the calibrated size.
@@ -147,14 +177,46 @@ impl Stage {
         let gaze = (target - person.head)
             .try_normalize(1e-9)
             .ok_or_else(|| SimError::Invalid("the head is at the target".into()))?;
-        let card = HeadCard {
-            head: person.head,
-            facing: gaze,
-            up: self.up(),
-        };
         let not_upright = || SimError::Invalid("the face looks straight up or down".into());
-        let patch = card.patch(person.photo, person.glasses).ok_or_else(not_upright)?;
-        let camera_from_card = patch.world_from_patch;
+        let (head_surface, card_patch, camera_from_card, eyes) = match person.form {
+            Form::Card => {
+                let card = HeadCard {
+                    head: person.head,
+                    facing: gaze,
+                    up: self.up(),
+                };
+                let patch = card.patch(person.photo, person.glasses).ok_or_else(not_upright)?;
+                let pose = patch.world_from_patch;
+                (None, Some(patch), pose, None)
+            }
+            Form::Head => {
+                let model = person.photo.head.as_ref().ok_or_else(|| {
+                    SimError::Invalid(format!(
+                    "photo {} has no face mesh (<name>.mesh.json beside it) for a 3D head; use the card form",
+                    person.photo.name
+                ))
+                })?;
+                let robot = self.robot_point();
+                let facing =
+                    head_facing(&(robot - person.head), &gaze, &self.up()).ok_or_else(not_upright)?;
+                let pose = world_from_head(&person.head, &facing, &self.up()).ok_or_else(not_upright)?;
+                let light = robot + self.up() * LIGHT_ABOVE_MM;
+                let glasses = person.glasses.then_some(person.photo.glasses_drawn).flatten();
+                let posed = model.pose(pose, &target, &light, glasses);
+                let centres = posed.eye_centres();
+                let world = |v: &Vector3<f64>| -> [f64; 3] { (pose.rotation * v).into() };
+                let v = (posed.axes[0].visual + posed.axes[1].visual).normalize();
+                let eyes = EyesTruth {
+                    centres_mm: centres.map(|c| c.coords.into()),
+                    visual_axes: posed.axes.map(|a| world(&a.visual)),
+                    optical_axes: posed.axes.map(|a| world(&a.optical)),
+                    head_facing: facing.into(),
+                    // The head looks along −z, +x is its left (the photo's right), +y down.
+                    eye_in_head_yaw_pitch_deg: [v.x.atan2(-v.z).to_degrees(), v.y.asin().to_degrees()],
+                };
+                (Some(posed), None, pose, Some(eyes))
+            }
+        };
         let left = self.view_truth(&Pose::identity(), &self.calib.rig.left, person);
         let right = self.view_truth(&self.calib.rig.right_from_left, &self.calib.rig.right, person);
         let size = self.image_size();
@@ -184,14 +246,25 @@ impl Stage {
             target_centre_table_mm: [centre_table.x, centre_table.y],
             camera_from_table: PoseJson::from(&self.calib.table.camera_from_table),
             camera_from_card: PoseJson::from(&camera_from_card),
+            eyes,
             left,
             right,
         };
+        let mut patches = vec![self.display.clone(), self.table_top.clone()];
+        patches.extend(card_patch);
         let scene = Scene {
-            patches: vec![self.display.clone(), self.table_top.clone(), patch],
+            patches,
+            heads: head_surface.into_iter().collect(),
             background: WALL_COLOUR,
         };
         Ok((scene, truth))
+    }
+
+    /// Midpoint of the two camera centres, left camera frame: where a person looks to look at
+    /// the robot.
+    pub fn robot_point(&self) -> Point3<f64> {
+        let right_centre = self.calib.rig.right_from_left.inverse() * Point3::origin();
+        nalgebra::center(&Point3::origin(), &right_centre)
     }
 
     fn view_truth(&self, camera_from_left: &Pose, camera: &Camera, person: &Person) -> ViewTruth {

@@ -6,7 +6,7 @@ use super::face::FacePhoto;
 use super::image::load;
 use super::output::{create_dir, read_json, write_json, OutputSettings};
 use super::rng::SplitMix64;
-use super::stage::{head_position, Person, Stage};
+use super::stage::{head_position, Form, Person, Stage};
 use super::truth::SceneTruth;
 use super::SimError;
 use image::DynamicImage;
@@ -24,6 +24,7 @@ pub struct StreamSpec {
     /// Frames between target changes.
     pub dwell_frames: u32,
     pub glasses: bool,
+    pub form: Form,
 }
 
 impl Default for StreamSpec {
@@ -33,6 +34,7 @@ impl Default for StreamSpec {
             fps: 10.0,
             dwell_frames: 8,
             glasses: false,
+            form: Form::Head,
         }
     }
 }
@@ -127,6 +129,7 @@ pub fn write_stream(
             head: head_position(&stage.calib, &sway(t)),
             target,
             glasses: spec.glasses,
+            form: spec.form,
         };
         let (scene, truth) = stage.shot(&person)?;
         let images = stage.render_pair(&scene, out.supersampling);

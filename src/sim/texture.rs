@@ -127,10 +127,12 @@ pub struct Glasses {
     pub line_mm: f32,
 }
 
-const FRAME: Rgb = [0.05, 0.04, 0.04];
+/// Colour of the drawn glasses' frames.
+pub const FRAME: Rgb = [0.05, 0.04, 0.04];
 
 impl Glasses {
-    fn ink(&self, u: f32, v: f32) -> bool {
+    /// Whether card/head coordinates (u, v) (mm) lie on the frames.
+    pub fn ink(&self, u: f32, v: f32) -> bool {
         let ring = |e: [f32; 2]| {
             let r = ((u - e[0]).powi(2) + (v - e[1]).powi(2)).sqrt();
             (r - self.radius_mm).abs() <= self.line_mm / 2.0
@@ -167,10 +169,11 @@ impl Photo {
         }
         let x = (u as f64 / self.mm_per_px + self.origin_px[0]) as f32;
         let y = (v as f64 / self.mm_per_px + self.origin_px[1]) as f32;
-        self.bilinear(x, y)
+        self.pixel_bilinear(x, y)
     }
 
-    fn bilinear(&self, x: f32, y: f32) -> Rgb {
+    /// Bilinear sample at photo pixel (x, y), without the glasses.
+    pub fn pixel_bilinear(&self, x: f32, y: f32) -> Rgb {
         let max_x = (self.width - 1) as f32;
         let max_y = (self.height - 1) as f32;
         let (x, y) = (x.clamp(0.0, max_x), y.clamp(0.0, max_y));

@@ -74,9 +74,29 @@ pub struct SceneTruth {
     /// Table plane pose (table → left camera), as in the calibration file.
     pub camera_from_table: PoseJson,
     /// Head card pose (card → left camera): +x photo right, +y photo down, +z into the photo.
+    /// For a 3D head, the head frame (same axes; origin at the midpoint of the eye corners).
     pub camera_from_card: PoseJson,
+    /// 3D heads only: how the eyes were rendered.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eyes: Option<EyesTruth>,
     pub left: ViewTruth,
     pub right: ViewTruth,
+}
+
+/// The rendered eyes of a 3D head, left camera frame: the eyeball centres and unit axes of the
+/// eye on the image's left and right (when the person faces the robot). The visual axes meet
+/// at the target; the optical axes (the iris centres) are turned from them by angle kappa.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EyesTruth {
+    pub centres_mm: [[f64; 3]; 2],
+    pub visual_axes: [[f64; 3]; 2],
+    pub optical_axes: [[f64; 3]; 2],
+    /// Unit direction the face points (head −z).
+    pub head_facing: [f64; 3],
+    /// Eye-in-head rotation of the eyes' mean visual axis, degrees: yaw towards the photo's
+    /// right (+x of the head, the person's left), pitch down.
+    pub eye_in_head_yaw_pitch_deg: [f64; 2],
 }
 
 #[cfg(test)]
