@@ -8,6 +8,8 @@
 //! - [`methods`]: the networks, run through the live pipeline's own stage code.
 //! - [`run`]: one pass over a dataset → [`results::EvalResults`] (JSON, CSV).
 //! - [`report`]: tables per subset, figures, temporal and user-calibration studies.
+//! - [`sweep`]: eyes-only and head-only sweeps on the simulator's 3D heads: do the networks
+//!   read the rendered eyes?
 //! - [`table`], [`plots`], [`temporal`], [`user_calib`], [`budget`], [`advise`], [`cli`].
 
 pub mod advise;
@@ -20,6 +22,7 @@ pub mod plots;
 pub mod report;
 pub mod results;
 pub mod run;
+pub mod sweep;
 pub mod synthetic;
 pub mod table;
 pub mod temporal;

@@ -41,6 +41,10 @@ pub const KAPPA_HORIZONTAL_DEG: f64 = 5.0;
 pub const KAPPA_VERTICAL_DEG: f64 = 1.5;
 pub const UPPER_LID_GAIN: f64 = 0.9;
 pub const LOWER_LID_GAIN: f64 = 0.35;
+/// Vertical size of the region the lids move in, as a fraction of the eye's half width (the
+/// horizontal size is the half width): the lids and the skin just above and below them move,
+/// the brows (≈ one half width above the corners) do not.
+const LID_REACH: f64 = 0.45;
 /// How far (mm) the face mesh, then the eyes, win over a nearer proxy surface: the smooth head
 /// and the eyeballs are simple shapes that poke through the skin near its edges, and must only
 /// show where the skin is absent (the eye openings, around the face).
@@ -59,12 +63,34 @@ pub const EYE_CONTOURS: [[usize; 16]; 2] = [
     ],
 ];
 
-/// A photo's face-mesh landmarks: `<name>.mesh.json` beside the photo.
+/// A photo's face-mesh and iris landmarks: `<name>.mesh.json` beside the photo, written by
+/// `scripts/measure_photo_landmarks.py` (the fields used here; the file records more).
 #[derive(Debug, Clone, Deserialize)]
 pub struct FaceScan {
     /// 468 points: photo pixels (x, y) and MediaPipe's relative depth z (pixel scale, smaller
     /// is nearer the viewer).
+    #[serde(rename = "mesh")]
     pub landmarks_px: Vec<[f64; 3]>,
+    pub iris: IrisScan,
+}
+
+/// The iris model's centres, photo pixels.
+#[derive(Debug, Clone, Deserialize)]
+pub struct IrisScan {
+    pub image_left: IrisCentre,
+    pub image_right: IrisCentre,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+pub struct IrisCentre {
+    pub centre: [f64; 2],
+}
+
+impl FaceScan {
+    /// Iris centres, the eye on the image's left first.
+    pub fn iris_centres_px(&self) -> [[f64; 2]; 2] {
+        [self.iris.image_left.centre, self.iris.image_right.centre]
+    }
 }
 
 impl FaceScan {
@@ -77,12 +103,13 @@ impl FaceScan {
             path: path.to_owned(),
             message: e.to_string(),
         })?;
-        let finite = scan.landmarks_px.iter().flatten().all(|v| v.is_finite());
+        let finite = scan.landmarks_px.iter().flatten().all(|v| v.is_finite())
+            && scan.iris_centres_px().iter().flatten().all(|v| v.is_finite());
         if scan.landmarks_px.len() != LANDMARKS || !finite {
             return Err(SimError::Parse {
                 path: path.to_owned(),
                 message: format!(
-                    "landmarks_px must hold {LANDMARKS} finite [x, y, z] points (has {})",
+                    "mesh must hold {LANDMARKS} finite [x, y, z] points (has {}) and the iris centres must be finite",
                     scan.landmarks_px.len()
                 ),
             });
@@ -137,8 +164,14 @@ const NECK: ([f32; 3], [f32; 3]) = ([0.0, 125.0, 70.0], [52.0, 95.0, 55.0]);
 const HAIR_FROM_Z: f32 = 55.0;
 
 impl HeadModel {
-    /// Builds the head from a photo, its landmarks and its scale (`mm_per_px`), with the origin
-    /// at the midpoint of the four eye corners.
+    /// Builds the head from a photo, its landmarks and iris centres, and its scale
+    /// (`mm_per_px`), with the origin at the midpoint of the four eye corners.
+    ///
+    /// The photo's subject looks into the lens: each eyeball is placed so that its optical axis,
+    /// when the visual axis points back at the photographer (head −z), passes through the
+    /// photo's iris centre. The photo's lids were shaped for that eye position, so the rendered
+    /// eye looking straight ahead reproduces the photo, and any other direction is a rotation
+    /// away from it — the truth is the rendered axis, whatever the photo's own gaze was.
     pub fn new(photo: Arc<Photo>, scan: &FaceScan, mm_per_px: f64) -> Result<Self, SimError> {
         let lm = &scan.landmarks_px;
         let px = |i: usize| [lm[i][0], lm[i][1]];
@@ -182,16 +215,24 @@ impl HeadModel {
                 triangles.len()
             )));
         }
-        let eyes = EYE_CONTOURS.map(|contour| {
+        let mut eyes = EYE_CONTOURS.map(|contour| {
             let (a, b) = (vertices[contour[0]], vertices[contour[8]]);
             let mid = nalgebra::center(&a, &b);
             Eye {
-                centre: Point3::new(mid.x, mid.y, mid.z - EYE_PROTRUSION_MM + EYE_RADIUS_MM),
+                centre: mid,
                 side: if mid.x > 0.0 { 1.0 } else { -1.0 },
                 half_width: (a - b).norm() / 2.0,
                 corner_y: mid.y,
             }
         });
+        for (eye, iris) in eyes.iter_mut().zip(scan.iris_centres_px()) {
+            let apex = Point3::new(
+                (iris[0] - origin_px[0]) * mm_per_px,
+                (iris[1] - origin_px[1]) * mm_per_px,
+                eye.centre.z - EYE_PROTRUSION_MM,
+            );
+            eye.centre = apex - optical_from_visual(&-Vector3::z(), eye.side) * EYE_RADIUS_MM;
+        }
         let iris_colour = EYE_CONTOURS.map(|c| iris_colour(&photo, &c.map(px)));
         // Skin: the cheeks below the eyes (landmarks 50 and 280) and the forehead (151).
         let skin_colour = mean_colour(&photo, &[px(50), px(280), px(151)], 2.0);
@@ -247,7 +288,7 @@ impl HeadModel {
             for (p, v) in positions.iter_mut().zip(&self.vertices) {
                 let dx = (v.x - eye.centre.x) / eye.half_width;
                 let dy = v.y - eye.corner_y;
-                let r = (dx * dx + (dy / (0.8 * eye.half_width)).powi(2)).sqrt();
+                let r = (dx * dx + (dy / (LID_REACH * eye.half_width)).powi(2)).sqrt();
                 let reach = ((1.6 - r) / 0.6).clamp(0.0, 1.0);
                 if reach == 0.0 {
                     continue;
@@ -324,6 +365,12 @@ enum Surface {
 }
 
 impl PosedHead {
+    /// The eyes' mean visual axis in the head frame as (yaw towards +x, pitch down), degrees.
+    pub fn mean_visual_yaw_pitch_deg(&self) -> [f64; 2] {
+        let v = (self.axes[0].visual + self.axes[1].visual).normalize();
+        [v.x.atan2(-v.z).to_degrees(), v.y.asin().to_degrees()]
+    }
+
     /// Eyeball centres in the world frame.
     pub fn eye_centres(&self) -> [Point3<f64>; 2] {
         self.model.eyes.map(|e| self.world_from_head * e.centre)

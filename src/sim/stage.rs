@@ -5,7 +5,7 @@
 
 use super::eyehead::head_facing;
 use super::face::{FacePhoto, HeadCard};
-use super::head::world_from_head;
+use super::head::{world_from_head, PosedHead};
 use super::image::LinearImage;
 use super::raytable::RayTable;
 use super::scene::{render, Patch, Scene, Supersampling};
@@ -190,29 +190,20 @@ impl Stage {
                 (None, Some(patch), pose, None)
             }
             Form::Head => {
-                let model = person.photo.head.as_ref().ok_or_else(|| {
-                    SimError::Invalid(format!(
-                    "photo {} has no face mesh (<name>.mesh.json beside it) for a 3D head; use the card form",
-                    person.photo.name
-                ))
-                })?;
                 let robot = self.robot_point();
                 let facing =
                     head_facing(&(robot - person.head), &gaze, &self.up()).ok_or_else(not_upright)?;
                 let pose = world_from_head(&person.head, &facing, &self.up()).ok_or_else(not_upright)?;
-                let light = robot + self.up() * LIGHT_ABOVE_MM;
-                let glasses = person.glasses.then_some(person.photo.glasses_drawn).flatten();
-                let posed = model.pose(pose, &target, &light, glasses);
+                let posed = self.posed_head(person.photo, pose, &target, person.glasses)?;
                 let centres = posed.eye_centres();
                 let world = |v: &Vector3<f64>| -> [f64; 3] { (pose.rotation * v).into() };
-                let v = (posed.axes[0].visual + posed.axes[1].visual).normalize();
                 let eyes = EyesTruth {
                     centres_mm: centres.map(|c| c.coords.into()),
                     visual_axes: posed.axes.map(|a| world(&a.visual)),
                     optical_axes: posed.axes.map(|a| world(&a.optical)),
                     head_facing: facing.into(),
                     // The head looks along −z, +x is its left (the photo's right), +y down.
-                    eye_in_head_yaw_pitch_deg: [v.x.atan2(-v.z).to_degrees(), v.y.asin().to_degrees()],
+                    eye_in_head_yaw_pitch_deg: posed.mean_visual_yaw_pitch_deg(),
                 };
                 (Some(posed), None, pose, Some(eyes))
             }
@@ -258,6 +249,46 @@ impl Stage {
             background: WALL_COLOUR,
         };
         Ok((scene, truth))
+    }
+
+    /// The photo's 3D head placed by `world_from_head`, both eyes fixating `fixation` (left
+    /// camera frame), lit from above the robot.
+    pub fn posed_head(
+        &self,
+        photo: &FacePhoto,
+        world_from_head: Pose,
+        fixation: &Point3<f64>,
+        glasses: bool,
+    ) -> Result<PosedHead, SimError> {
+        let model = photo.head.as_ref().ok_or_else(|| {
+            SimError::Invalid(format!(
+                "photo {} has no face mesh (<name>.mesh.json beside it) for a 3D head; use the card form",
+                photo.name
+            ))
+        })?;
+        let light = self.robot_point() + self.up() * LIGHT_ABOVE_MM;
+        let glasses = glasses.then_some(photo.glasses_drawn).flatten();
+        Ok(model.pose(world_from_head, fixation, &light, glasses))
+    }
+
+    /// The stage with only a posed 3D head in it (no truth): for sweeps that pose the head and
+    /// eyes directly. Returns the scene and the eyes' mean visual axis as head-frame (yaw,
+    /// pitch) degrees (see `EyesTruth::eye_in_head_yaw_pitch_deg`).
+    pub fn head_scene(
+        &self,
+        photo: &FacePhoto,
+        world_from_head: &Pose,
+        fixation: &Point3<f64>,
+        glasses: bool,
+    ) -> Result<(Scene, [f64; 2]), SimError> {
+        let posed = self.posed_head(photo, *world_from_head, fixation, glasses)?;
+        let in_head = posed.mean_visual_yaw_pitch_deg();
+        let scene = Scene {
+            patches: vec![self.display.clone(), self.table_top.clone()],
+            heads: vec![posed],
+            background: WALL_COLOUR,
+        };
+        Ok((scene, in_head))
     }
 
     /// Midpoint of the two camera centres, left camera frame: where a person looks to look at
