@@ -1,6 +1,9 @@
 //! `nico-gaze bench models`: each network in tract, timed the same way as
 //! scripts/models/bench_onnxruntime.py times onnxruntime (warm-up, then median and p90 of N runs of
-//! one batch-1 inference on the parity fixture's input), with tract's allocations per run.
+//! one batch-1 inference on the parity fixture's input), with tract's allocations per run; and the
+//! measurements `bench pipeline` ([`matrix`]) runs per configuration.
+
+pub mod matrix;
 
 use crate::alloc_count;
 use crate::infer::{InferError, ModelSpec, Network};

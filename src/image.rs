@@ -3,6 +3,8 @@
 
 use thiserror::Error;
 
+pub mod file;
+
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum ImageError {
     #[error("image of {width}×{height} does not fit a buffer sized for {capacity} pixels")]

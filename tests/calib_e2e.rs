@@ -10,12 +10,13 @@
 mod common;
 
 use nalgebra::{Point2, Vector3};
-use nico_gaze::calib::cli::{run, BoardArgs, CalibrateCommand, CalibrateError, Model};
+use nico_gaze::calib::flow::{run, BoardOptions, CalibrateCommand, CalibrateError, Model};
 use nico_gaze::calib::{
     bearing_agreement, calibrate_stereo, BoardSpec, CalibOptions, Calibration, CameraKind,
     ChessboardDetector, CornerDetector, CornerSet, GrayImage, RigCalibration,
 };
 use nico_gaze::geometry::{stereo::StereoRig, Camera, ImageSize, Pinhole, Pose, RadialTangential};
+use nico_gaze::progress::NoProgress;
 use nico_gaze::sim::{
     calibset::{board_patch, sample_poses, write_calib_set, CalibSetSpec, CalibSetTruth},
     face::FacePhoto,
@@ -46,8 +47,8 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-fn board_args(board: &str, square: f64) -> BoardArgs {
-    BoardArgs {
+fn board_args(board: &str, square: f64) -> BoardOptions {
+    BoardOptions {
         board: board.into(),
         square,
     }
@@ -69,7 +70,7 @@ fn stereo_command(dir: &Path, board: &str, out: &Path, corners_json: Option<Path
 /// Runs a command, returning its report (printed for the test log) or its error.
 fn run_cli(command: &CalibrateCommand) -> Result<String, CalibrateError> {
     let mut out = Vec::new();
-    let result = run(command, &mut out);
+    let result = run(command, &mut out, &NoProgress);
     let text = String::from_utf8(out).unwrap();
     println!("{text}");
     result.map(|_| text)

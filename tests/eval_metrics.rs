@@ -40,7 +40,7 @@ fn run(calib: &Calibration, spec: &SceneSpec, synthetic: &[SyntheticGaze], head:
         synthetic,
         perfect: true,
         jobs: 2,
-        progress: false,
+        progress: &nico_gaze::progress::NoProgress,
     };
     evaluate_dataset(&dataset, &setup).unwrap()
 }

@@ -53,7 +53,7 @@ fn every_model_runs_on_simulated_photos_and_bad_pairs_are_skipped() {
         synthetic: &synthetic,
         perfect: true,
         jobs: 2,
-        progress: false,
+        progress: &nico_gaze::progress::NoProgress,
     };
     let results = evaluate_dataset(&dataset, &setup).unwrap();
     std::fs::remove_dir_all(&dir).ok();

@@ -6,13 +6,13 @@ mod common;
 
 use common::repo;
 use nico_gaze::eval::user_calib::{CorrectionKind, UserCalibration};
-use nico_gaze::eval::user_session::{record, UserArgs};
+use nico_gaze::eval::user_session::{record, UserInput};
 use nico_gaze::pipeline::Profile;
 
 #[test]
 fn recorded_fixations_fit_a_correction_that_reduces_their_error() {
     let out = std::env::temp_dir().join(format!("nico-gaze-user-{}.toml", std::process::id()));
-    let args = UserArgs {
+    let args = UserInput {
         calib: repo().join("calib/example-nico.toml"),
         source: format!("replay:{}", repo().join("data/replay").display()),
         models: repo().join("models"),
@@ -40,7 +40,7 @@ fn recorded_fixations_fit_a_correction_that_reduces_their_error() {
 
 #[test]
 fn a_cell_that_is_not_a_target_is_refused() {
-    let args = UserArgs {
+    let args = UserInput {
         calib: repo().join("calib/example-nico.toml"),
         source: "replay:/nonexistent".into(),
         models: repo().join("models"),

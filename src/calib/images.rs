@@ -1,55 +1,41 @@
 //! Image lists for the `calibrate` commands: glob patterns expanded in name order (left and right
 //! lists pair up by position), files decoded to grey, and one board detected per image.
 
-use super::cli::CalibrateError;
+use super::flow::CalibrateError;
 use super::{BoardSpec, ChessboardDetector, CornerDetector, DetectError, GrayImage, ViewCorners};
 use crate::geometry::ImageSize;
-use indicatif::{ProgressBar, ProgressStyle};
+use crate::image::file::load;
+use crate::progress::Progress;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// The files a glob pattern names, sorted by name; an error when it names none.
 pub fn expand(pattern: &str) -> Result<Vec<PathBuf>, CalibrateError> {
-    let bad = |message: String| CalibrateError::Pattern {
-        pattern: pattern.to_owned(),
-        message,
-    };
-    let mut paths = glob::glob(pattern)
-        .map_err(|e| bad(e.to_string()))?
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| bad(e.to_string()))?;
+    let pattern = pattern.to_owned();
+    let mut paths = match glob::glob(&pattern) {
+        Ok(paths) => paths.collect::<Result<Vec<_>, _>>(),
+        Err(source) => return Err(CalibrateError::Pattern { pattern, source }),
+    }
+    .map_err(|source| CalibrateError::PatternRead {
+        pattern: pattern.clone(),
+        source,
+    })?;
     paths.retain(|p| p.is_file());
     paths.sort();
     if paths.is_empty() {
-        return Err(bad(
-            "matches no files (quote the pattern so the shell does not expand it)".into(),
-        ));
+        return Err(CalibrateError::NoMatch { pattern });
     }
     Ok(paths)
 }
 
-/// A PNG or JPEG file, decoded (the format is taken from its bytes, not its name).
-fn load(path: &Path) -> Result<image::DynamicImage, CalibrateError> {
-    let unreadable = |message: String| CalibrateError::Image {
-        path: path.to_owned(),
-        message,
-    };
-    image::ImageReader::open(path)
-        .map_err(|e| unreadable(e.to_string()))?
-        .with_guessed_format()
-        .map_err(|e| unreadable(e.to_string()))?
-        .decode()
-        .map_err(|e| unreadable(e.to_string()))
-}
-
 /// A PNG or JPEG file as 8-bit grey.
 pub fn load_grey(path: &Path) -> Result<image::GrayImage, CalibrateError> {
-    load(path).map(|img| img.to_luma8())
+    Ok(load(path)?.to_luma8())
 }
 
 /// A PNG or JPEG file as RGB (for the overlay).
 pub fn load_rgb(path: &Path) -> Result<image::RgbImage, CalibrateError> {
-    load(path).map(|img| img.to_rgb8())
+    Ok(load(path)?.to_rgb8())
 }
 
 /// One image's detection: its size, and the board or why none was found.
@@ -74,13 +60,14 @@ pub fn detect_in(
     detector.detect(&grey, board)
 }
 
-/// Loads and detects every calibration-board image (in parallel, with a progress bar on a terminal); an unreadable
-/// file is an error, a missing board is recorded in its [`Detection`].
-pub fn detect_all(paths: &[PathBuf], board: &BoardSpec) -> Result<Vec<Detection>, CalibrateError> {
-    let bar = ProgressBar::new(paths.len() as u64).with_style(
-        ProgressStyle::with_template("detecting boards {bar:40} {pos}/{len} {wide_msg}")
-            .expect("a valid template"),
-    );
+/// Loads and detects every calibration-board image (in parallel, one `progress` step per image);
+/// an unreadable file is an error, a missing board is recorded in its [`Detection`].
+pub fn detect_all(
+    paths: &[PathBuf],
+    board: &BoardSpec,
+    progress: &dyn Progress,
+) -> Result<Vec<Detection>, CalibrateError> {
+    progress.start(paths.len() as u64);
     let detections = paths
         .par_iter()
         .map(|path| {
@@ -90,11 +77,11 @@ pub fn detect_all(paths: &[PathBuf], board: &BoardSpec) -> Result<Vec<Detection>
                 size: ImageSize::new(image.width(), image.height()),
                 corners: detect_in(&image, board, &ChessboardDetector::default()),
             };
-            bar.inc(1);
+            progress.step();
             Ok(detection)
         })
         .collect::<Result<Vec<_>, CalibrateError>>();
-    bar.finish_and_clear();
+    progress.finish();
     detections
 }
 

@@ -1,16 +1,16 @@
 //! Calibration: the on-disk format of a rig + table calibration, and the solvers that produce it
 //! (intrinsics, stereo extrinsics, the table plane, and a check of a saved calibration), and the
-//! `nico-gaze calibrate` flows over image files ([`cli`], [`images`], [`overlay`]).
+//! `nico-gaze calibrate` flows over image files ([`flow`], [`images`], [`overlay`]).
 
 mod bearing;
 mod board;
 mod bundle;
 mod check;
-pub mod cli;
 mod corner_set;
 mod corners;
 mod error;
 mod file;
+pub mod flow;
 pub mod images;
 mod intrinsics;
 mod lm;

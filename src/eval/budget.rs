@@ -98,7 +98,7 @@ pub fn geometry_budget(
                 synthetic: &[],
                 perfect: true,
                 jobs: 1,
-                progress: false,
+                progress: &crate::progress::NoProgress,
             };
             samples.extend(
                 evaluate_dataset(&dataset, &setup)?

@@ -8,11 +8,11 @@
 //! - [`methods`]: the networks, run through the live pipeline's own stage code.
 //! - [`run`]: one pass over a dataset → [`results::EvalResults`] (JSON, CSV).
 //! - [`report`]: tables per subset, figures, temporal and user-calibration studies.
-//! - [`table`], [`plots`], [`temporal`], [`user_calib`], [`budget`], [`advise`], [`cli`].
+//! - [`table`], [`plots`], [`temporal`], [`user_calib`], [`budget`], [`advise`], [`commands`].
 
 pub mod advise;
 pub mod budget;
-pub mod cli;
+pub mod commands;
 pub mod dataset;
 pub mod methods;
 pub mod metrics;

@@ -9,8 +9,8 @@ use super::results::{EvalResults, SampleResult, RESULTS_SCHEMA};
 use super::synthetic::{gaussian_pair, SyntheticGaze};
 use super::EvalError;
 use crate::calib::Calibration;
+use crate::progress::Progress;
 use crate::sim::rng::SplitMix64;
-use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Point2, Point3, Vector3};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -45,7 +45,8 @@ pub struct EvalSetup<'a> {
     /// Also a method: the exact truth direction ("perfect gaze", the geometry error budget).
     pub perfect: bool,
     pub jobs: usize,
-    pub progress: bool,
+    /// One step per evaluated pair.
+    pub progress: &'a dyn Progress,
 }
 
 pub const PERFECT: &str = "perfect gaze";
@@ -171,17 +172,6 @@ fn rows(
         .collect()
 }
 
-fn progress_bar(setup: &EvalSetup, n: usize) -> ProgressBar {
-    if !setup.progress {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(n as u64);
-    if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} pairs  {elapsed} (eta {eta})") {
-        bar.set_style(style);
-    }
-    bar
-}
-
 /// Evaluates every pair of `dataset` with every configured method.
 pub fn evaluate_dataset(dataset: &EvalDataset, setup: &EvalSetup) -> Result<EvalResults, EvalError> {
     if setup.method_names().is_empty() {
@@ -195,7 +185,7 @@ pub fn evaluate_dataset(dataset: &EvalDataset, setup: &EvalSetup) -> Result<Eval
         ));
     }
     let n = dataset.pairs.len();
-    let bar = progress_bar(setup, n);
+    setup.progress.start(n as u64);
     let outcomes: Vec<Mutex<Option<PairOutcome>>> = (0..n).map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let jobs = setup.jobs.clamp(1, n.max(1));
@@ -216,10 +206,10 @@ pub fn evaluate_dataset(dataset: &EvalDataset, setup: &EvalSetup) -> Result<Eval
                 None => finish_pair(setup, pair, i, None),
             };
             *outcomes[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(outcome);
-            bar.inc(1);
+            setup.progress.step();
         }
     };
-    std::thread::scope(|scope| {
+    let outcome = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..jobs).map(|_| scope.spawn(worker)).collect();
         handles
             .into_iter()
@@ -228,8 +218,9 @@ pub fn evaluate_dataset(dataset: &EvalDataset, setup: &EvalSetup) -> Result<Eval
                     .unwrap_or_else(|_| Err(EvalError::Invalid("an evaluation worker panicked".into())))
             })
             .collect::<Result<Vec<()>, EvalError>>()
-    })?;
-    bar.finish_and_clear();
+    });
+    setup.progress.finish();
+    outcome?;
     let mut results = EvalResults {
         schema: RESULTS_SCHEMA,
         dataset: dataset.root.display().to_string(),

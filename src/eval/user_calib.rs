@@ -17,7 +17,7 @@ pub const USER_CALIB_SCHEMA: u32 = 1;
 /// 2×3 fit follows the noise.
 const AFFINE_RIDGE: f64 = 0.05;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CorrectionKind {
     /// A constant yaw/pitch offset.
@@ -25,6 +25,7 @@ pub enum CorrectionKind {
     /// (yaw, pitch) ↦ A·(yaw, pitch) + b, ridge-regularised towards A = I.
     Affine,
 }
+crate::choice::named_choices!(CorrectionKind { "offset" => Offset, "affine" => Affine });
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -11,31 +11,22 @@ use nalgebra::Point3;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-#[derive(Debug, Clone, clap::Args)]
-pub struct UserArgs {
-    #[arg(long, default_value = "calib/example-nico.toml")]
+/// The inputs of `nico-gaze calibrate user`.
+#[derive(Debug, Clone)]
+pub struct UserInput {
     pub calib: PathBuf,
     /// Where the person is seen, as for `run`.
-    #[arg(long, default_value = "replay:data/replay")]
     pub source: String,
-    #[arg(long, default_value = "models")]
     pub models: PathBuf,
-    #[arg(long, value_enum, default_value_t = Profile::Light)]
     pub profile: Profile,
     /// The cells the person looks at, in order (k = how many), e.g. 11,9,16.
-    #[arg(long, value_delimiter = ',', required = true)]
     pub cells: Vec<u8>,
     /// Frames recorded per cell, after the settle frames.
-    #[arg(long, default_value_t = 5)]
     pub frames_per_cell: usize,
     /// Frames skipped after each cell is announced, while the eyes move there.
-    #[arg(long, default_value_t = 2)]
     pub settle_frames: usize,
-    #[arg(long, default_value = "participant")]
     pub participant: String,
-    #[arg(long, value_enum, default_value_t = CorrectionKind::Offset)]
     pub kind: CorrectionKind,
-    #[arg(short, long)]
     pub out: PathBuf,
 }
 
@@ -53,7 +44,7 @@ fn invalid(e: impl std::fmt::Display) -> EvalError {
 }
 
 /// Records the fixations (announcing each cell on stderr), fits and saves the correction.
-pub fn record(args: &UserArgs) -> Result<UserSession, EvalError> {
+pub fn record(args: &UserInput) -> Result<UserSession, EvalError> {
     let calib = Calibration::load(&args.calib)?;
     let targets: Vec<Point3<f64>> = args
         .cells

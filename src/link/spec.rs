@@ -1,6 +1,7 @@
 //! `--sink` strings: `stdout`, `pty`, `serial:/dev/ttyACM0[@115200]`.
 
 use super::{CellSink, LinkError, PtySink, SerialSink, StdoutSink, Tracer};
+use std::path::PathBuf;
 
 pub const DEFAULT_BAUD: u32 = 115_200;
 
@@ -19,6 +20,12 @@ pub enum SinkSpecError {
     MissingPath,
     #[error("`{0}` is not a baud rate")]
     BadBaud(String),
+}
+
+/// An open sink, and for a pseudo-terminal the path a listener opens (the caller tells the user).
+pub struct OpenedSink {
+    pub sink: Box<dyn CellSink + Send>,
+    pub listen_on: Option<PathBuf>,
 }
 
 pub fn parse_sink(spec: &str) -> Result<SinkSpec, SinkSpecError> {
@@ -54,15 +61,23 @@ impl SinkSpec {
     /// Opens the sink, traced so every frame sent shows in the `tracing` log at debug level. A
     /// serial port that is absent now is not an error: the sink opens it on first send and
     /// keeps retrying with backoff.
-    pub fn open(&self) -> Result<Box<dyn CellSink + Send>, LinkError> {
+    pub fn open(&self) -> Result<OpenedSink, LinkError> {
         Ok(match self {
-            SinkSpec::Stdout => Box::new(Tracer::new(StdoutSink::stdout())),
+            SinkSpec::Stdout => OpenedSink {
+                sink: Box::new(Tracer::new(StdoutSink::stdout())),
+                listen_on: None,
+            },
             SinkSpec::Pty => {
                 let pty = PtySink::open()?;
-                eprintln!("pty sink: listen on {}", pty.slave_path().display());
-                Box::new(Tracer::new(pty))
+                OpenedSink {
+                    listen_on: Some(pty.slave_path().to_owned()),
+                    sink: Box::new(Tracer::new(pty)),
+                }
             }
-            SinkSpec::Serial { path, baud } => Box::new(Tracer::new(SerialSink::new(path.clone(), *baud))),
+            SinkSpec::Serial { path, baud } => OpenedSink {
+                sink: Box::new(Tracer::new(SerialSink::new(path.clone(), *baud))),
+                listen_on: None,
+            },
         })
     }
 }

@@ -13,15 +13,16 @@ pub enum ConfigError {
 }
 
 /// Which gaze network runs: the accurate ETH-XGaze face model or the light MPIIGaze eye model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     Accurate,
     Light,
 }
+crate::choice::named_choices!(Profile { "accurate" => Accurate, "light" => Light });
 
 /// How the primary person is chosen when several are in view.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PrimaryRule {
     /// The person whose head is nearest the robot's eyes.

@@ -112,7 +112,7 @@ impl WindowedMedian2 {
 }
 
 /// Which smoother the pipeline runs on the hit point.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SmootherKind {
     OneEuro,

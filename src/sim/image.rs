@@ -14,15 +14,14 @@ pub struct LinearImage {
 }
 
 /// Channels of the 8-bit output.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PixelFormat {
     #[default]
     Rgb,
     Grey,
 }
+crate::choice::named_choices!(PixelFormat { "rgb" => Rgb, "grey" => Grey });
 
 /// Image file encoding of written frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -111,10 +110,7 @@ pub fn save(image: &DynamicImage, path: &Path, format: FileFormat) -> Result<(),
 
 /// Reads a frame or photo (PNG or JPEG).
 pub fn load(path: &Path) -> Result<DynamicImage, SimError> {
-    image::open(path).map_err(|e| SimError::Image {
-        path: path.to_owned(),
-        message: e.to_string(),
-    })
+    Ok(crate::image::file::load(path)?)
 }
 
 #[cfg(test)]

@@ -10,7 +10,6 @@
 //!   images), [`stream`] (replay sequences); [`cli`]: the `nico-gaze sim` subcommands.
 
 pub mod calibset;
-pub mod cli;
 pub mod dataset;
 pub mod face;
 pub mod font;
@@ -36,8 +35,8 @@ pub enum SimError {
     Read { path: PathBuf, source: std::io::Error },
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
-    #[error("cannot decode image {path}: {message}")]
-    Image { path: PathBuf, message: String },
+    #[error(transparent)]
+    Image(#[from] crate::image::file::ImageFileError),
     #[error("cannot encode: {0}")]
     Encode(String),
     #[error("{path} is not valid: {message}")]

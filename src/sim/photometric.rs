@@ -9,22 +9,17 @@ use image::DynamicImage;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, clap::Args)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Photometric {
     /// Gaussian blur sigma in pixels (0 = off).
-    #[arg(long, default_value_t = 0.0)]
     pub blur_sigma_px: f64,
     /// Vignetting: brightness falls by this fraction at the image corners, quadratically in radius.
-    #[arg(long, default_value_t = 0.0)]
     pub vignetting: f64,
     /// Gaussian sensor noise sigma in 8-bit grey levels (0 = off).
-    #[arg(long, default_value_t = 0.0)]
     pub noise_sigma: f64,
     /// Display gamma: output = input^(1/gamma) (0 or 1 = off).
-    #[arg(long, default_value_t = 0.0)]
     pub gamma: f64,
     /// JPEG round trip at this quality, 1–100 (0 = off).
-    #[arg(long, default_value_t = 0)]
     pub jpeg_quality: u8,
 }
 

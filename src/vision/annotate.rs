@@ -1,41 +1,20 @@
 //! Drawing a single-image result for people to look at: the face box, the mesh landmarks and the
 //! gaze arrow, straight into an [`RgbImage`], and PNG files in and out. Offline only.
 
+pub use crate::image::file::ImageFileError;
 use crate::image::RgbImage;
 use nalgebra::Point2;
-use std::path::{Path, PathBuf};
-
-#[derive(Debug, thiserror::Error)]
-pub enum ImageFileError {
-    #[error("cannot read image {path}: {message}")]
-    Read { path: PathBuf, message: String },
-    #[error("cannot write image {path}: {message}")]
-    Write { path: PathBuf, message: String },
-}
+use std::path::Path;
 
 /// A PNG or JPEG file as RGB.
 pub fn load(path: &Path) -> Result<RgbImage, ImageFileError> {
-    let read = |message: String| ImageFileError::Read {
-        path: path.to_owned(),
-        message,
-    };
-    let img = image::ImageReader::open(path)
-        .map_err(|e| read(e.to_string()))?
-        .with_guessed_format()
-        .map_err(|e| read(e.to_string()))?
-        .decode()
-        .map_err(|e| read(e.to_string()))?
-        .to_rgb8();
+    let img = crate::image::file::load(path)?.to_rgb8();
     let (w, h) = img.dimensions();
-    RgbImage::from_raw(w, h, img.into_raw()).map_err(|e| read(e.to_string()))
+    Ok(RgbImage::from_raw(w, h, img.into_raw()).expect("to_rgb8 gives 3 bytes per pixel"))
 }
 
 /// Writes the image as an 8-bit RGB PNG.
 pub fn save_png(image: &RgbImage, path: &Path) -> Result<(), ImageFileError> {
-    let write = |message: String| ImageFileError::Write {
-        path: path.to_owned(),
-        message,
-    };
     image::save_buffer(
         path,
         image.as_raw(),
@@ -43,7 +22,10 @@ pub fn save_png(image: &RgbImage, path: &Path) -> Result<(), ImageFileError> {
         image.height(),
         image::ExtendedColorType::Rgb8,
     )
-    .map_err(|e| write(e.to_string()))
+    .map_err(|source| ImageFileError::Write {
+        path: path.to_owned(),
+        source,
+    })
 }
 
 /// Fills a (2·radius + 1)² square, clipped to the image.

@@ -1,4 +1,5 @@
-//! `nico-gaze eval`, `report` and `advise`: argument parsing; `main.rs` only forwards here.
+//! `nico-gaze eval`, `report` and `advise`: their inputs checked and turned into the evaluation,
+//! report and advice runs; each returns the text for the terminal.
 
 use super::advise::{advise, ErrorModel};
 use super::methods::NetworkOptions;
@@ -8,102 +9,76 @@ use super::user_calib::CorrectionKind;
 use super::{plots, write_bytes, EvalDataset, EvalError, EvalResults, SyntheticGaze};
 use crate::calib::Calibration;
 use crate::pipeline::{PipelineConfig, Profile};
-use clap::{Args, ValueEnum};
+use crate::progress::Progress;
 use nalgebra::Point3;
 use std::path::PathBuf;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum HeadArg {
+/// Where `eval` takes head points from (`--head`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HeadChoice {
     Pipeline,
     Truth,
     Projected,
 }
+crate::choice::named_choices!(HeadChoice { "pipeline" => Pipeline, "truth" => Truth, "projected" => Projected });
 
-#[derive(Debug, Args)]
-pub struct EvalArgs {
+/// The inputs of `nico-gaze eval`.
+pub struct EvalInput<'a> {
     /// Dataset root: the paper's layout, or a `nico-gaze sim dataset` folder.
     pub dataset: PathBuf,
-    #[arg(long, default_value = "calib/example-nico.toml")]
     pub calib: PathBuf,
-    #[arg(long, default_value = "results/eval")]
     pub out: PathBuf,
-    #[arg(long, default_value = "models")]
     pub models: PathBuf,
     /// The pipeline's profile (its gaze model is the first method).
-    #[arg(long, value_enum, default_value_t = Profile::Accurate)]
     pub profile: Profile,
     /// Further gaze models run on the same detections.
-    #[arg(long, num_args = 0.., default_values = ["ethxgaze_resnet18_f32", "mpiigaze_resnet_preact"])]
     pub gaze: Vec<String>,
-    /// Run no networks: synthetic/perfect methods only (needs --head truth or projected).
-    #[arg(long)]
+    /// Run no networks: synthetic/perfect methods only.
     pub no_networks: bool,
-    #[arg(long, value_enum, default_value_t = HeadArg::Pipeline)]
-    pub head: HeadArg,
-    /// Eye-midpoint pixel noise for --head projected.
-    #[arg(long, default_value_t = 1.0)]
+    pub head: HeadChoice,
+    /// Eye-midpoint pixel noise for projected head points.
     pub head_noise_px: f64,
-    /// Synthetic gaze models: `SIGMA` or `SIGMA,BIAS_YAW,BIAS_PITCH` (degrees); repeatable.
-    #[arg(long)]
+    /// Synthetic gaze models: `SIGMA` or `SIGMA,BIAS_YAW,BIAS_PITCH` (degrees).
     pub synthetic: Vec<String>,
     /// Add "perfect gaze" (the true direction) as a method.
-    #[arg(long)]
     pub perfect: bool,
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Evaluate only the first N pairs.
-    #[arg(long)]
     pub limit: Option<usize>,
     /// Worker threads (each loads its own networks).
-    #[arg(long, default_value_t = 2)]
     pub jobs: usize,
-    #[arg(long)]
-    pub no_progress: bool,
-    /// Also write the full report (as `nico-gaze report`) into --out.
-    #[arg(long)]
+    /// One step per evaluated pair.
+    pub progress: &'a dyn Progress,
+    /// Also write the full report (as `nico-gaze report`) into `out`.
     pub report: bool,
 }
 
-#[derive(Debug, Args)]
-pub struct ReportArgs {
+/// The inputs of `nico-gaze report`.
+pub struct ReportInput {
     /// A results.json written by `nico-gaze eval`.
     pub results: PathBuf,
-    #[arg(long, default_value = "calib/example-nico.toml")]
     pub calib: PathBuf,
-    #[arg(long, default_value = "results/report")]
     pub out: PathBuf,
     /// Frame counts for the temporal-aggregation curve.
-    #[arg(long, value_delimiter = ',', default_value = "1,2,3,5,10")]
     pub ks: Vec<usize>,
-    #[arg(long)]
     pub no_plots: bool,
-    /// Save one user calibration per participant of this method (TOML, in --out/user_calib/).
-    #[arg(long)]
+    /// Save one user calibration per participant of this method (TOML, in `out`/user_calib/).
     pub save_user_calib: Option<String>,
-    #[arg(long, default_value_t = 5)]
     pub user_calib_k: usize,
-    #[arg(long, value_enum, default_value_t = CorrectionKind::Offset)]
     pub user_calib_kind: CorrectionKind,
 }
 
-#[derive(Debug, Args)]
-pub struct AdviseArgs {
-    #[arg(long, default_value = "calib/example-nico.toml")]
+/// The inputs of `nico-gaze advise`.
+pub struct AdviseInput {
     pub calib: PathBuf,
     /// `gaussian:SIGMA_DEG` or `results:FILE:METHOD` (the method's measured errors).
-    #[arg(long, default_value = "gaussian:8")]
     pub error_model: String,
     /// Head point `x,y,z` mm in the left camera frame; default: the protocol position.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub head: Option<Vec<f64>>,
     /// Hit rate the layout should reach.
-    #[arg(long, default_value_t = 0.9)]
     pub hit_rate: f64,
-    #[arg(long, default_value_t = 4000)]
     pub draws: usize,
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    #[arg(long, default_value = "results/advise")]
     pub out: PathBuf,
 }
 
@@ -132,7 +107,7 @@ fn parse_synthetic(spec: &str, seed: u64) -> Result<SyntheticGaze, EvalError> {
 }
 
 /// Runs `nico-gaze eval`; returns the text for the terminal.
-pub fn run_eval(args: &EvalArgs) -> Result<String, EvalError> {
+pub fn run_eval(args: &EvalInput) -> Result<String, EvalError> {
     let calib = Calibration::load(&args.calib)?;
     let mut dataset = EvalDataset::load(&args.dataset)?;
     if let Some(n) = args.limit {
@@ -155,9 +130,9 @@ pub fn run_eval(args: &EvalArgs) -> Result<String, EvalError> {
     let setup = EvalSetup {
         calib: &calib,
         head: match args.head {
-            HeadArg::Pipeline => HeadSource::Pipeline,
-            HeadArg::Truth => HeadSource::Truth,
-            HeadArg::Projected => HeadSource::Projected {
+            HeadChoice::Pipeline => HeadSource::Pipeline,
+            HeadChoice::Truth => HeadSource::Truth,
+            HeadChoice::Projected => HeadSource::Projected {
                 noise_px: args.head_noise_px,
                 seed: args.seed,
             },
@@ -166,7 +141,7 @@ pub fn run_eval(args: &EvalArgs) -> Result<String, EvalError> {
         synthetic: &synthetic,
         perfect: args.perfect,
         jobs: args.jobs,
-        progress: !args.no_progress,
+        progress: args.progress,
     };
     let results = evaluate_dataset(&dataset, &setup)?;
     results.save_json(&args.out.join("results.json"))?;
@@ -195,7 +170,7 @@ pub fn run_eval(args: &EvalArgs) -> Result<String, EvalError> {
 }
 
 /// Runs `nico-gaze report`.
-pub fn run_report(args: &ReportArgs) -> Result<String, EvalError> {
+pub fn run_report(args: &ReportInput) -> Result<String, EvalError> {
     let results = EvalResults::load(&args.results)?;
     let calib = Calibration::load(&args.calib)?;
     let options = ReportOptions {
@@ -247,7 +222,7 @@ fn parse_error_model(spec: &str) -> Result<ErrorModel, EvalError> {
 }
 
 /// Runs `nico-gaze advise`.
-pub fn run_advise(args: &AdviseArgs) -> Result<String, EvalError> {
+pub fn run_advise(args: &AdviseInput) -> Result<String, EvalError> {
     let calib = Calibration::load(&args.calib)?;
     let model = parse_error_model(&args.error_model)?;
     let head = match args.head.as_deref() {

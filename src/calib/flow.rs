@@ -1,4 +1,4 @@
-//! `nico-gaze calibrate …`: the flows a person runs at the robot. `stereo` writes the rig (the
+//! The `calibrate` flows a person runs at the robot. `stereo` writes the rig (the
 //! table plane copied from `--table-from`, or left out until `plane` adds it: the runtime refuses
 //! a file without one, naming that command); `plane` fits the table from the display board and
 //! draws an overlay to confirm it; `check` reports a calibration on held-out pairs. A file is
@@ -12,7 +12,8 @@ use super::{
     Calibration, CameraKind, ChessboardDetector, RigCalibration, Summary, ViewCorners, MIN_VIEWS,
 };
 use crate::geometry::table::GridLayout;
-use clap::{Args, Subcommand, ValueEnum};
+use crate::image::file::ImageFileError;
+use crate::progress::Progress;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -21,10 +22,24 @@ pub const MIN_STEREO_PAIRS: usize = 6;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrateError {
-    #[error("image pattern `{pattern}` {message}")]
-    Pattern { pattern: String, message: String },
-    #[error("cannot read image {path}: {message}")]
-    Image { path: PathBuf, message: String },
+    #[error("image pattern `{pattern}` is not a valid glob")]
+    Pattern {
+        pattern: String,
+        #[source]
+        source: glob::PatternError,
+    },
+    #[error("cannot list the files of image pattern `{pattern}`")]
+    PatternRead {
+        pattern: String,
+        #[source]
+        source: glob::GlobError,
+    },
+    #[error(
+        "image pattern `{pattern}` matches no files (quote the pattern so the shell does not expand it)"
+    )]
+    NoMatch { pattern: String },
+    #[error(transparent)]
+    Image(#[from] ImageFileError),
     #[error("{left} left images but {right} right images: the lists pair up by sorted name, so every left image needs its right partner (and no extra files may match)")]
     PairCount { left: usize, right: usize },
     #[error("{eye} images differ in size: {first} is {}×{} but {other} is {}×{}; calibrate one camera mode at a time", first_size[0], first_size[1], other_size[0], other_size[1])]
@@ -50,14 +65,18 @@ pub enum CalibrateError {
     BoardArg(String),
     #[error("{file} has no table plane to copy; run `nico-gaze calibrate plane` on it first, or leave out --table-from")]
     NoTableToCopy { file: PathBuf },
-    #[error("the fit fails its checks, so {path} was NOT written: {source}. Fix the input (see the warnings above), or pass --force to write it anyway")]
+    #[error("the fit fails its checks, so {path} was NOT written (fix the input, see the warnings above, or pass --force to write it anyway)")]
     ChecksFailed { path: PathBuf, source: CalibSolveError },
     #[error(transparent)]
     Solve(#[from] CalibSolveError),
     #[error(transparent)]
     File(#[from] CalibError),
-    #[error("cannot write {path}: {message}")]
-    Write { path: PathBuf, message: String },
+    #[error("cannot write {path}")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// `COLSxROWS` inner corners.
@@ -70,17 +89,17 @@ fn parse_corners(s: &str) -> Result<(u32, u32), CalibrateError> {
     ))
 }
 
-#[derive(Debug, Clone, Args)]
-pub struct BoardArgs {
+/// The board as given on the command line: checked by [`BoardOptions::spec`], so a bad `--board`
+/// is refused with a message naming the flag.
+#[derive(Debug, Clone)]
+pub struct BoardOptions {
     /// Inner corners COLSxROWS (a board of 8×5 squares is 7x4).
-    #[arg(long, default_value = "7x4")]
     pub board: String,
     /// Square side, mm.
-    #[arg(long)]
     pub square: f64,
 }
 
-impl BoardArgs {
+impl BoardOptions {
     pub fn spec(&self) -> Result<BoardSpec, CalibrateError> {
         let (inner_cols, inner_rows) = parse_corners(&self.board)?;
         Ok(BoardSpec {
@@ -91,70 +110,61 @@ impl BoardArgs {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+/// The camera model `calibrate stereo` fits to both eyes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Model {
     Pinhole,
     Mei,
 }
+crate::choice::named_choices!(Model { "pinhole" => Pinhole, "mei" => Mei });
 
-#[derive(Debug, Subcommand)]
+/// One `calibrate` flow with its inputs (the flags of `nico-gaze calibrate stereo/plane/check`).
+#[derive(Debug)]
 pub enum CalibrateCommand {
     /// Both eyes and their relative pose from pairs of calibration-board images.
     Stereo {
-        /// Left images, a quoted glob pattern ('DIR/*_l.png'); paired with --right by sorted name.
-        #[arg(long)]
+        /// Left images, a glob pattern; paired with `right` by sorted name.
         left: String,
-        #[arg(long)]
         right: String,
-        #[command(flatten)]
-        board: BoardArgs,
-        #[arg(long, value_enum, default_value_t = Model::Mei)]
+        board: BoardOptions,
         model: Model,
-        #[arg(short, long)]
         out: PathBuf,
-        /// Copy the table plane from this calibration (valid only if the cameras did not move
-        /// relative to the table); otherwise run `calibrate plane` next.
-        #[arg(long)]
+        /// Copy the table plane from this calibration instead of leaving it to `calibrate plane`.
         table_from: Option<PathBuf>,
         /// Also write the detected corners as JSON (for scripts/fixtures/stereo_from_corners.py).
-        #[arg(long)]
         corners_json: Option<PathBuf>,
         /// Write the file even when the fit's RMS is above its bound.
-        #[arg(long)]
         force: bool,
     },
     /// The table plane from the display's checkerboard, seen by the calibrated rig.
     Plane {
         image_left: PathBuf,
         image_right: Option<PathBuf>,
-        #[command(flatten)]
-        board: BoardArgs,
+        board: BoardOptions,
         /// The calibration to complete (from `calibrate stereo`).
-        #[arg(long)]
         calib: PathBuf,
-        /// Where to write the result; default: update --calib in place.
-        #[arg(short, long)]
+        /// Where to write the result; default: update `calib` in place.
         out: Option<PathBuf>,
-        /// Draw the fit over the left image into this PNG; look at it before using the file.
-        #[arg(long)]
+        /// Draw the fit over the left image into this PNG.
         overlay: Option<PathBuf>,
-        #[arg(long)]
         force: bool,
     },
     /// Reprojection report of a calibration on held-out stereo board pairs (DIR/*_l.*, DIR/*_r.*).
     Check {
         calib: PathBuf,
         dir: PathBuf,
-        #[command(flatten)]
-        board: BoardArgs,
+        board: BoardOptions,
         /// RMS (px) above which the check fails.
-        #[arg(long, default_value_t = 1.0)]
         max_rms: f64,
     },
 }
 
-/// Runs one subcommand, writing its report to `out`.
-pub fn run(command: &CalibrateCommand, out: &mut dyn Write) -> Result<(), CalibrateError> {
+/// Runs one flow, writing its report to `out` and board detection's progress to `progress`.
+pub fn run(
+    command: &CalibrateCommand,
+    out: &mut dyn Write,
+    progress: &dyn Progress,
+) -> Result<(), CalibrateError> {
     match command {
         CalibrateCommand::Stereo {
             left,
@@ -179,7 +189,7 @@ pub fn run(command: &CalibrateCommand, out: &mut dyn Write) -> Result<(), Calibr
                 corners_json: corners_json.as_deref(),
                 force: *force,
             };
-            flow.run(path, out)
+            flow.run(path, out, progress)
         }
         CalibrateCommand::Plane {
             image_left,
@@ -206,14 +216,14 @@ pub fn run(command: &CalibrateCommand, out: &mut dyn Write) -> Result<(), Calibr
             dir,
             board,
             max_rms,
-        } => check_dir(calib, dir, &board.spec()?, *max_rms, out),
+        } => check_dir(calib, dir, &board.spec()?, *max_rms, out, progress),
     }
 }
 
 fn say(out: &mut dyn Write, text: impl std::fmt::Display) -> Result<(), CalibrateError> {
-    writeln!(out, "{text}").map_err(|e| CalibrateError::Write {
+    writeln!(out, "{text}").map_err(|source| CalibrateError::Write {
         path: "stdout".into(),
-        message: e.to_string(),
+        source,
     })
 }
 
@@ -267,7 +277,7 @@ struct StereoFlow<'a> {
 }
 
 impl StereoFlow<'_> {
-    fn run(&self, path: &Path, out: &mut dyn Write) -> Result<(), CalibrateError> {
+    fn run(&self, path: &Path, out: &mut dyn Write, progress: &dyn Progress) -> Result<(), CalibrateError> {
         if self.left.len() != self.right.len() {
             return Err(CalibrateError::PairCount {
                 left: self.left.len(),
@@ -288,7 +298,7 @@ impl StereoFlow<'_> {
             None => None,
         };
         let all: Vec<PathBuf> = self.left.iter().chain(&self.right).cloned().collect();
-        let detections = detect_all(&all, &self.board)?;
+        let detections = detect_all(&all, &self.board, progress)?;
         let (left, right) = detections.split_at(self.left.len());
         common_size("left", left)?;
         common_size("right", right)?;
@@ -369,9 +379,9 @@ impl StereoFlow<'_> {
 }
 
 fn write_text(path: &Path, text: &str) -> Result<(), CalibrateError> {
-    std::fs::write(path, text).map_err(|e| CalibrateError::Write {
+    std::fs::write(path, text).map_err(|source| CalibrateError::Write {
         path: path.to_owned(),
-        message: e.to_string(),
+        source,
     })
 }
 
@@ -440,9 +450,9 @@ fn plane(input: &PlaneInput, path: &Path, out: &mut dyn Write) -> Result<(), Cal
     if let Some(overlay) = input.overlay {
         let photo = super::images::load_rgb(input.left)?;
         let img = super::overlay::render(&photo, &calibration.rig.left, &fit.table, &grid, &left.corners);
-        img.save(overlay).map_err(|e| CalibrateError::Write {
+        img.save(overlay).map_err(|source| ImageFileError::Write {
             path: overlay.to_owned(),
-            message: e.to_string(),
+            source,
         })?;
         say(
             out,
@@ -471,6 +481,7 @@ fn check_dir(
     board: &BoardSpec,
     max_rms: f64,
     out: &mut dyn Write,
+    progress: &dyn Progress,
 ) -> Result<(), CalibrateError> {
     let rig = RigCalibration::load(calib)?.rig;
     let pattern = |eye: &str| dir.join(format!("*_{eye}.*")).to_string_lossy().into_owned();
@@ -482,7 +493,7 @@ fn check_dir(
         });
     }
     let all: Vec<PathBuf> = left.iter().chain(&right).cloned().collect();
-    let detections = detect_all(&all, board)?;
+    let detections = detect_all(&all, board, progress)?;
     let (l, r) = detections.split_at(left.len());
     let (l_views, r_views, names) = usable_pairs(l, r, board, out)?;
     if l_views.is_empty() {

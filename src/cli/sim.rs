@@ -1,22 +1,30 @@
-//! `nico-gaze sim …`: argument parsing for the writers; `main.rs` only forwards to [`run`].
+//! `nico-gaze sim dataset|calib-set|stream`: the simulator's writers with exact truth.
 
-use super::calibset::{write_calib_set, CalibSetSpec};
-use super::dataset::{write_dataset, DatasetSpec};
-use super::face::FacePhoto;
-use super::image::{FileFormat, PixelFormat};
-use super::output::OutputSettings;
-use super::photometric::Photometric;
-use super::scene::Supersampling;
-use super::stage::Stage;
-use super::stream::{write_stream, StreamSpec};
-use super::SimError;
-use crate::calib::Calibration;
-use crate::geometry::{table::GridLayout, ImageSize};
-use clap::{Args, Subcommand};
+use super::one_of;
+use anyhow::Result;
+use clap::Subcommand;
+use nico_gaze::calib::Calibration;
+use nico_gaze::geometry::{table::GridLayout, ImageSize};
+use nico_gaze::sim::calibset::{write_calib_set, CalibSetSpec};
+use nico_gaze::sim::dataset::{write_dataset, DatasetSpec};
+use nico_gaze::sim::face::FacePhoto;
+use nico_gaze::sim::image::{FileFormat, PixelFormat};
+use nico_gaze::sim::output::OutputSettings;
+use nico_gaze::sim::photometric::Photometric;
+use nico_gaze::sim::scene::Supersampling;
+use nico_gaze::sim::stage::{resized, Stage};
+use nico_gaze::sim::stream::{write_stream, StreamSpec};
+use nico_gaze::sim::SimError;
 use std::path::PathBuf;
 
-#[derive(Debug, Subcommand)]
-pub enum SimCommand {
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
     /// Stereo gaze dataset in the paper's layout: DIR/<participant>/<session>/<target>/<n>_l.png, _r.png, _truth.json.
     Dataset {
         #[command(flatten)]
@@ -60,37 +68,69 @@ pub enum SimCommand {
     },
 }
 
-#[derive(Debug, Args)]
-pub struct Common {
+#[derive(clap::Args)]
+struct Common {
     #[arg(long, default_value = "calib/example-nico.toml")]
-    pub calib: PathBuf,
+    calib: PathBuf,
     /// Output directory (created).
     #[arg(long)]
-    pub out: PathBuf,
+    out: PathBuf,
     /// Resample both cameras to this width (with --height); default: the calibrated size.
     #[arg(long, requires = "height")]
-    pub width: Option<u32>,
+    width: Option<u32>,
     #[arg(long, requires = "width")]
-    pub height: Option<u32>,
+    height: Option<u32>,
     #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    seed: u64,
     /// Write JPEG at this quality instead of PNG.
     #[arg(long)]
-    pub jpeg: Option<u8>,
-    #[arg(long, value_enum, default_value_t = PixelFormat::Rgb)]
-    pub pixels: PixelFormat,
+    jpeg: Option<u8>,
+    #[arg(long, value_parser = one_of::<PixelFormat>(PixelFormat::NAMES), default_value_t = PixelFormat::Rgb)]
+    pixels: PixelFormat,
     /// Samples per pixel side where edges need them (adaptive).
     #[arg(long, default_value_t = 4)]
-    pub supersampling: u32,
+    supersampling: u32,
     #[command(flatten)]
-    pub photometric: Photometric,
+    photometric: PhotometricArgs,
+}
+
+/// The camera imperfections of [`Photometric`], each off by default.
+#[derive(Clone, Copy, clap::Args)]
+struct PhotometricArgs {
+    /// Gaussian blur sigma in pixels (0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    blur_sigma_px: f64,
+    /// Vignetting: brightness falls by this fraction at the image corners, quadratically in radius.
+    #[arg(long, default_value_t = 0.0)]
+    vignetting: f64,
+    /// Gaussian sensor noise sigma in 8-bit grey levels (0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    noise_sigma: f64,
+    /// Display gamma: output = input^(1/gamma) (0 or 1 = off).
+    #[arg(long, default_value_t = 0.0)]
+    gamma: f64,
+    /// JPEG round trip at this quality, 1–100 (0 = off).
+    #[arg(long, default_value_t = 0)]
+    jpeg_quality: u8,
+}
+
+impl From<PhotometricArgs> for Photometric {
+    fn from(args: PhotometricArgs) -> Self {
+        Self {
+            blur_sigma_px: args.blur_sigma_px,
+            vignetting: args.vignetting,
+            noise_sigma: args.noise_sigma,
+            gamma: args.gamma,
+            jpeg_quality: args.jpeg_quality,
+        }
+    }
 }
 
 impl Common {
     fn settings(&self) -> OutputSettings {
         OutputSettings {
             supersampling: Supersampling::Adaptive(self.supersampling.clamp(1, 16)),
-            photometric: self.photometric,
+            photometric: self.photometric.into(),
             pixels: self.pixels,
             file: self
                 .jpeg
@@ -104,10 +144,15 @@ impl Common {
     }
 }
 
-/// Runs one subcommand; returns a one-line report for the terminal.
-pub fn run(command: &SimCommand) -> Result<String, SimError> {
+pub fn run(args: Args) -> Result<()> {
+    println!("{}", report(&args.command)?);
+    Ok(())
+}
+
+/// Runs one writer; returns a one-line report for the terminal.
+fn report(command: &Command) -> Result<String> {
     match command {
-        SimCommand::Dataset {
+        Command::Dataset {
             common,
             photos,
             sessions,
@@ -117,7 +162,7 @@ pub fn run(command: &SimCommand) -> Result<String, SimError> {
             let photos = photos
                 .iter()
                 .map(|p| FacePhoto::load(p))
-                .collect::<Result<Vec<_>, _>>()?;
+                .collect::<Result<Vec<_>, SimError>>()?;
             let spec = DatasetSpec {
                 sessions: *sessions,
                 pairs_per_target: *pairs_per_target,
@@ -130,7 +175,7 @@ pub fn run(command: &SimCommand) -> Result<String, SimError> {
                 common.out.display()
             ))
         }
-        SimCommand::CalibSet {
+        Command::CalibSet {
             common,
             poses,
             inner_cols,
@@ -140,13 +185,14 @@ pub fn run(command: &SimCommand) -> Result<String, SimError> {
             let stage_calib = Calibration::load(&common.calib)?;
             let mut rig = stage_calib.rig.clone();
             if let Some(size) = common.size() {
-                rig.left = super::stage::resized(&rig.left, size);
-                rig.right = super::stage::resized(&rig.right, size);
+                rig.left = resized(&rig.left, size);
+                rig.right = resized(&rig.right, size);
             }
             if *inner_cols < 2 || *inner_rows < 2 || square_mm.is_nan() || *square_mm <= 0.0 {
                 return Err(SimError::Invalid(
                     "the board needs ≥ 2×2 inner corners and squares > 0 mm".into(),
-                ));
+                )
+                .into());
             }
             let spec = CalibSetSpec {
                 layout: GridLayout {
@@ -164,7 +210,7 @@ pub fn run(command: &SimCommand) -> Result<String, SimError> {
                 common.out.display()
             ))
         }
-        SimCommand::Stream {
+        Command::Stream {
             common,
             photo,
             frames,

@@ -1,0 +1,97 @@
+//! `nico-gaze bench pipeline|models` (docs/PERFORMANCE.md).
+
+use super::one_of;
+use anyhow::Result;
+use nico_gaze::bench::matrix::{bench_matrix, MatrixOptions};
+use nico_gaze::pipeline::Profile;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Subcommand)]
+enum Command {
+    /// The live loop over the replay stream, pre-decoded: both profiles, 1 and 2 workers, tracking on/off.
+    Pipeline {
+        #[arg(long, default_value = "calib/example-nico.toml")]
+        calib: PathBuf,
+        #[arg(long, default_value = "data/replay")]
+        replay: PathBuf,
+        /// Pipeline settings (TOML) every run starts from; each run then sets its own profile,
+        /// workers and tracking.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value = "models")]
+        models: PathBuf,
+        /// Frames per configuration (the replay loops); 100000 checks that RSS stays flat.
+        #[arg(long, default_value_t = 200)]
+        frames: u64,
+        /// Only this profile (default: both).
+        #[arg(long, value_parser = one_of::<Profile>(Profile::NAMES))]
+        profile: Option<Profile>,
+        /// Only the default configuration (2 workers, tracking) per profile.
+        #[arg(long)]
+        quick: bool,
+        /// Deliver frames like a camera at this rate (latest-frame-wins, stamped at their tick)
+        /// instead of as fast as the loop takes them.
+        #[arg(long)]
+        rate: Option<f64>,
+    },
+    /// Time every network in tract (compare: scripts/models/bench_onnxruntime.py).
+    Models {
+        #[arg(long, default_value = "models")]
+        models: PathBuf,
+        /// Only models whose name contains this.
+        #[arg(long, default_value = "")]
+        filter: String,
+        #[arg(long, default_value_t = 50)]
+        runs: usize,
+        /// Thread counts to time each model with (tract's `multithread-mm`), e.g. `1,2`.
+        #[arg(long, value_delimiter = ',', default_value = "1")]
+        threads: Vec<usize>,
+    },
+}
+
+/// Warm-up runs of each model before timing.
+const MODEL_WARMUP: usize = 5;
+
+pub fn run(args: Args) -> Result<()> {
+    match args.command {
+        Command::Pipeline {
+            calib,
+            replay,
+            config,
+            models,
+            frames,
+            profile,
+            quick,
+            rate,
+        } => {
+            let options = MatrixOptions {
+                calib,
+                replay,
+                config,
+                models,
+                frames,
+                profile,
+                quick,
+                rate,
+            };
+            let report = bench_matrix(&options, &mut |label| eprintln!("bench: {label}"))?;
+            print!("{report}");
+        }
+        Command::Models {
+            models,
+            filter,
+            runs,
+            threads,
+        } => {
+            let timings = nico_gaze::bench::bench_models(&models, &filter, MODEL_WARMUP, runs, &threads)?;
+            print!("{}", nico_gaze::bench::table(&timings));
+        }
+    }
+    Ok(())
+}

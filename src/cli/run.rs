@@ -1,0 +1,93 @@
+//! `nico-gaze run`: the live loop until the source ends, `--max-frames`, or SIGINT/SIGTERM.
+
+use super::pipeline_args::PipelineArgs;
+use anyhow::{Context, Result};
+use nico_gaze::calib::Calibration;
+use nico_gaze::capture::{latest::LatestFrame, spec::parse_source, FrameSource};
+use nico_gaze::eval::user_calib::UserCalibration;
+use nico_gaze::link::spec::parse_sink;
+use nico_gaze::pipeline::{runner, GazePipeline, ModelSet, Profile};
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "calib/example-nico.toml")]
+    calib: PathBuf,
+    /// `replay:DIR[@FPS][:loop]` or `v4l:/dev/videoL,/dev/videoR[@WxH:FPS:mjpeg|yuyv]`.
+    #[arg(long, default_value = "replay:data/replay")]
+    source: String,
+    /// `stdout`, `pty`, or `serial:/dev/ttyACM0[@115200]`.
+    #[arg(long, default_value = "stdout")]
+    sink: String,
+    #[command(flatten)]
+    pipeline: PipelineArgs,
+    /// Stop after this many frames.
+    #[arg(long)]
+    max_frames: Option<u64>,
+    /// Detect faces in every frame instead of tracking them from the last landmarks.
+    #[arg(long)]
+    no_tracking: bool,
+    #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
+    /// A per-person gaze correction (TOML from `nico-gaze report --save-user-calib`).
+    #[arg(long)]
+    user_calib: Option<PathBuf>,
+}
+
+fn init_logging(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Text => builder.init(),
+        LogFormat::Json => builder.json().init(),
+    }
+}
+
+pub fn run(args: Args) -> Result<()> {
+    init_logging(args.log_format);
+    let calib = Calibration::load(&args.calib).context("refusing to start without a valid calibration")?;
+    let mut config = args.pipeline.config(Profile::Light)?;
+    config.tracking &= !args.no_tracking;
+    let models = ModelSet::load(&config)
+        .context("refusing to start: a model is missing or does not match its spec")?;
+    let mut pipeline = GazePipeline::new(config, calib, models)?;
+    if let Some(path) = args.user_calib {
+        let user = UserCalibration::load(&path)?;
+        tracing::info!(participant = %user.participant, "applying a user calibration");
+        pipeline.set_user_calibration(Some(user));
+    }
+    let spec = parse_source(&args.source)?;
+    // Live sources go through a capture thread that keeps only the newest pair
+    // (latest-frame-wins); an unpaced replay feeds every frame in turn.
+    let mut source: Box<dyn FrameSource + Send> = if spec.is_live() {
+        Box::new(LatestFrame::spawn(spec.open()?)?)
+    } else {
+        spec.open()?
+    };
+    let mut sink = parse_sink(&args.sink)?.open()?;
+    if let Some(path) = &sink.listen_on {
+        eprintln!("pty sink: listen on {}", path.display());
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop))?;
+    }
+    tracing::info!(gaze = pipeline.gaze_model(), "running");
+    let options = runner::RunOptions {
+        max_frames: args.max_frames,
+        ..runner::RunOptions::default()
+    };
+    let mut stats = runner::run(&mut pipeline, source.as_mut(), sink.sink.as_mut(), &stop, options)?;
+    eprintln!("final: {}", stats.line());
+    Ok(())
+}
