@@ -12,6 +12,7 @@ pub mod calib;
 pub mod capture;
 pub mod choice;
 pub mod demo;
+pub mod error_chain;
 pub mod eval;
 pub mod geometry;
 pub mod image;

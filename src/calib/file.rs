@@ -18,9 +18,9 @@ const ORTHONORMAL_TOLERANCE: f64 = 1e-6;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibError {
-    #[error("cannot read calibration file {path}: {source}")]
+    #[error("cannot read calibration file {path}")]
     Read { path: PathBuf, source: std::io::Error },
-    #[error("cannot write calibration file {path}: {source}")]
+    #[error("cannot write calibration file {path}")]
     Write { path: PathBuf, source: std::io::Error },
     #[error("calibration file {path} is not valid: {message}")]
     Parse { path: PathBuf, message: String },

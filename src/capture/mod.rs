@@ -174,7 +174,7 @@ pub enum Recovery {
 
 #[derive(Debug, Error)]
 pub enum CaptureError {
-    #[error("{}: camera unavailable: {source}", path.display())]
+    #[error("{}: camera unavailable", path.display())]
     Disconnected {
         path: PathBuf,
         #[source]
@@ -183,20 +183,20 @@ pub enum CaptureError {
     #[error("{}: not a V4L2 capture device ({reason})", path.display())]
     NotACamera { path: PathBuf, reason: String },
     /// The camera or recording exists but cannot be used (permission, busy, refused a setting).
-    #[error("{}: cannot open: {source}", path.display())]
+    #[error("{}: cannot open", path.display())]
     Open {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
     /// One recorded file could not be read.
-    #[error("{}: {source}", path.display())]
+    #[error("cannot read {}", path.display())]
     Io {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
-    #[error("{}: {source}", path.display())]
+    #[error("{}: no usable capture format", path.display())]
     Format {
         path: PathBuf,
         #[source]

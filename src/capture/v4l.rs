@@ -366,7 +366,7 @@ mod tests {
         for path in paths {
             let e = V4lSource::open(&config(&path)).err().expect("no camera there");
             assert_eq!(e.recovery(), Recovery::Reconnect);
-            let msg = e.to_string();
+            let msg = crate::error_chain::Chain(&e).to_string();
             assert!(
                 msg.starts_with(&format!("{}: camera unavailable", path.display())),
                 "{msg}"

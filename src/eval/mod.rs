@@ -45,9 +45,9 @@ pub enum EvalError {
     Infer(#[from] crate::infer::InferError),
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Read { path: PathBuf, source: std::io::Error },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write { path: PathBuf, source: std::io::Error },
     #[error("{path} is not valid: {message}")]
     Parse { path: PathBuf, message: String },

@@ -14,8 +14,8 @@ pub enum LinkError {
     /// Nobody has the pty slave open; the message was dropped, not queued.
     #[error("no listener on the pty slave")]
     NoPeer,
-    #[error("link I/O: {0}")]
+    #[error("link I/O failed")]
     Io(#[from] std::io::Error),
-    #[error("serial port: {0}")]
+    #[error("serial port failed")]
     Serial(#[from] serialport::Error),
 }

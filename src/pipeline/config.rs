@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 /// A pipeline settings file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read pipeline settings {path}: {source}")]
+    #[error("cannot read pipeline settings {path}")]
     Read { path: PathBuf, source: std::io::Error },
     #[error("pipeline settings {path}: {message}")]
     Invalid { path: PathBuf, message: String },

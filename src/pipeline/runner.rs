@@ -84,9 +84,9 @@ impl RunStats {
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    #[error("the frame source failed: {0}")]
-    Source(CaptureError),
-    #[error("inference failed: {0}")]
+    #[error("the frame source failed")]
+    Source(#[source] CaptureError),
+    #[error("inference failed")]
     Infer(#[from] InferError),
 }
 
@@ -194,7 +194,7 @@ fn run_on_workers(
                         Err(e) => {
                             serial_ok = false;
                             stats.sink_errors += 1;
-                            tracing::debug!(error = %e, "sink refused a message; nothing is queued");
+                            tracing::debug!(error = %crate::error_chain::Chain(&e), "sink refused a message; nothing is queued");
                         }
                     }
                 }
@@ -202,14 +202,14 @@ fn run_on_workers(
             Err(e) => match e.recovery() {
                 Recovery::Skip => {
                     stats.capture_skipped += 1;
-                    tracing::debug!(error = %e, "frame skipped");
+                    tracing::debug!(error = %crate::error_chain::Chain(&e), "frame skipped");
                 }
                 Recovery::Reconnect => {
                     stats.capture_reconnects += 1;
                     camera_ok = false;
                     reconnecting = true;
                     pipeline.reset();
-                    tracing::warn!(error = %e, "camera lost; reopening with backoff");
+                    tracing::warn!(error = %crate::error_chain::Chain(&e), "camera lost; reopening with backoff");
                 }
                 Recovery::End => break,
                 Recovery::Fatal => return Err(RunError::Source(e)),

@@ -31,9 +31,9 @@ use std::path::PathBuf;
 pub enum SimError {
     #[error(transparent)]
     Calib(#[from] crate::calib::CalibError),
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Read { path: PathBuf, source: std::io::Error },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write { path: PathBuf, source: std::io::Error },
     #[error(transparent)]
     Image(#[from] crate::image::file::ImageFileError),
