@@ -80,9 +80,9 @@ pub type Subset = (String, fn(&SampleResult) -> bool);
 impl EvalResults {
     pub fn load(path: &Path) -> Result<Self, EvalError> {
         let text = read_text(path)?;
-        let results: Self = serde_json::from_str(&text).map_err(|e| EvalError::Parse {
+        let results: Self = serde_json::from_str(&text).map_err(|source| EvalError::Json {
             path: path.to_owned(),
-            message: e.to_string(),
+            source,
         })?;
         if results.schema != RESULTS_SCHEMA {
             return Err(EvalError::Parse {

@@ -8,6 +8,12 @@ use std::path::{Path, PathBuf};
 pub enum ConfigError {
     #[error("cannot read pipeline settings {path}")]
     Read { path: PathBuf, source: std::io::Error },
+    #[error("pipeline settings {path} are not valid TOML settings")]
+    Syntax {
+        path: PathBuf,
+        #[source]
+        source: toml::de::Error,
+    },
     #[error("pipeline settings {path}: {message}")]
     Invalid { path: PathBuf, message: String },
 }
@@ -115,9 +121,9 @@ impl PipelineConfig {
             path: path.to_owned(),
             source,
         })?;
-        let config: Self = toml::from_str(&text).map_err(|e| ConfigError::Invalid {
+        let config: Self = toml::from_str(&text).map_err(|source| ConfigError::Syntax {
             path: path.to_owned(),
-            message: e.to_string(),
+            source,
         })?;
         if config.workers == 0 {
             return Err(ConfigError::Invalid {
