@@ -160,7 +160,8 @@ mod tests {
     #[test]
     fn misspelt_fields_missing_files_and_zero_workers_are_errors() {
         let path = write("misspelt", "redetect_evry = 10\n");
-        let message = PipelineConfig::load(&path).unwrap_err().to_string();
+        let err = PipelineConfig::load(&path).unwrap_err();
+        let message = crate::error_chain::Chain(&err).to_string();
         assert!(message.contains("redetect_evry"), "{message}");
         let path = write("zero-workers", "workers = 0\n");
         assert!(PipelineConfig::load(&path)
