@@ -10,11 +10,11 @@
 //! - [`report`]: tables per subset, figures, temporal and user-calibration studies.
 //! - [`sweep`]: eyes-only and head-only sweeps on the simulator's 3D heads: do the networks
 //!   read the rendered eyes?
-//! - [`table`], [`plots`], [`temporal`], [`user_calib`], [`budget`], [`advise`], [`cli`].
+//! - [`table`], [`plots`], [`temporal`], [`user_calib`], [`budget`], [`advise`], [`commands`].
 
 pub mod advise;
 pub mod budget;
-pub mod cli;
+pub mod commands;
 pub mod dataset;
 pub mod methods;
 pub mod metrics;
@@ -48,10 +48,16 @@ pub enum EvalError {
     Infer(#[from] crate::infer::InferError),
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Read { path: PathBuf, source: std::io::Error },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write { path: PathBuf, source: std::io::Error },
+    #[error("{path} is not a valid results file")]
+    Json {
+        path: PathBuf,
+        #[source]
+        source: serde_json::Error,
+    },
     #[error("{path} is not valid: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("cannot draw {path}: {message}")]

@@ -6,22 +6,29 @@ use std::path::{Path, PathBuf};
 /// A pipeline settings file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read pipeline settings {path}: {source}")]
+    #[error("cannot read pipeline settings {path}")]
     Read { path: PathBuf, source: std::io::Error },
+    #[error("pipeline settings {path} are not valid TOML settings")]
+    Syntax {
+        path: PathBuf,
+        #[source]
+        source: toml::de::Error,
+    },
     #[error("pipeline settings {path}: {message}")]
     Invalid { path: PathBuf, message: String },
 }
 
 /// Which gaze network runs: the accurate ETH-XGaze face model or the light MPIIGaze eye model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     Accurate,
     Light,
 }
+crate::choice::named_choices!(Profile { "accurate" => Accurate, "light" => Light });
 
 /// How the primary person is chosen when several are in view.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PrimaryRule {
     /// The person whose head is nearest the robot's eyes.
@@ -114,9 +121,9 @@ impl PipelineConfig {
             path: path.to_owned(),
             source,
         })?;
-        let config: Self = toml::from_str(&text).map_err(|e| ConfigError::Invalid {
+        let config: Self = toml::from_str(&text).map_err(|source| ConfigError::Syntax {
             path: path.to_owned(),
-            message: e.to_string(),
+            source,
         })?;
         if config.workers == 0 {
             return Err(ConfigError::Invalid {
@@ -153,7 +160,8 @@ mod tests {
     #[test]
     fn misspelt_fields_missing_files_and_zero_workers_are_errors() {
         let path = write("misspelt", "redetect_evry = 10\n");
-        let message = PipelineConfig::load(&path).unwrap_err().to_string();
+        let err = PipelineConfig::load(&path).unwrap_err();
+        let message = crate::error_chain::Chain(&err).to_string();
         assert!(message.contains("redetect_evry"), "{message}");
         let path = write("zero-workers", "workers = 0\n");
         assert!(PipelineConfig::load(&path)

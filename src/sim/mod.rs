@@ -12,7 +12,6 @@
 //!   images), [`stream`] (replay sequences); [`cli`]: the `nico-gaze sim` subcommands.
 
 pub mod calibset;
-pub mod cli;
 pub mod dataset;
 pub mod eyehead;
 pub mod face;
@@ -37,12 +36,12 @@ use std::path::PathBuf;
 pub enum SimError {
     #[error(transparent)]
     Calib(#[from] crate::calib::CalibError),
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Read { path: PathBuf, source: std::io::Error },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write { path: PathBuf, source: std::io::Error },
-    #[error("cannot decode image {path}: {message}")]
-    Image { path: PathBuf, message: String },
+    #[error(transparent)]
+    Image(#[from] crate::image::file::ImageFileError),
     #[error("cannot encode: {0}")]
     Encode(String),
     #[error("{path} is not valid: {message}")]

@@ -103,16 +103,7 @@ pub enum Form {
     Card,
 }
 
-impl std::str::FromStr for Form {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "head" => Ok(Form::Head),
-            "card" => Ok(Form::Card),
-            _ => Err(format!("unknown person form {s:?} (head or card)")),
-        }
-    }
-}
+crate::choice::named_choices!(Form { "head" => Head, "card" => Card });
 
 /// A light above the robot's head (mm above the camera midpoint, along the table's up): the
 /// corneal highlight's source.
