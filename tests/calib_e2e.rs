@@ -295,7 +295,6 @@ fn plane_from_a_rendered_display_is_within_2_mm_and_a_tenth_of_a_degree() {
     let spec = StreamSpec {
         frames: 1,
         fps: 10.0,
-        dwell_frames: 8,
         glasses: false,
         form: Form::Card,
     };

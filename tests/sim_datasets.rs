@@ -69,25 +69,30 @@ fn stream_and_calib_set_load_back() {
     let stage = small_stage();
     let photo = FacePhoto::load(&root().join("tests/data/astronaut.toml")).unwrap();
     let dir = temp("stream");
+    // 4 s at 2 fps: fixations last 0.5–2 s, so the person looks at two things at least.
     let spec = StreamSpec {
-        frames: 3,
-        dwell_frames: 2,
+        frames: 8,
+        fps: 2.0,
         ..Default::default()
     };
     let written = write_stream(&stage, &photo, &spec, &OutputSettings::default(), &dir).unwrap();
     let manifest = StreamManifest::load(&dir).unwrap();
     assert_eq!(manifest, written);
     assert_eq!(manifest.frames[1].left_image, "000001_l.png");
-    assert!((manifest.frames[2].timestamp_s - 0.2).abs() < 1e-12);
-    assert_eq!(manifest.frames[0].truth.target, manifest.frames[1].truth.target);
-    assert_ne!(manifest.frames[1].truth.target, manifest.frames[2].truth.target);
+    assert!((manifest.frames[2].timestamp_s - 1.0).abs() < 1e-12);
+    let changes = manifest
+        .frames
+        .windows(2)
+        .filter(|w| w[0].truth.target != w[1].truth.target)
+        .count();
+    assert!((1..=7).contains(&changes), "{changes} gaze shifts in 4 s");
     assert_ne!(
         manifest.frames[0].truth.head_mm, manifest.frames[1].truth.head_mm,
         "the head moves"
     );
     let (l, r) = manifest.load_pair(&dir, 2).unwrap();
     assert_eq!((l.width(), r.height()), (160, 90));
-    assert!(manifest.load_pair(&dir, 3).is_err());
+    assert!(manifest.load_pair(&dir, 8).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 
     let calib = Calibration::load(&root().join("calib/example-nico.toml")).unwrap();

@@ -101,6 +101,8 @@ fn target_centres_in_the_truth_are_the_target_squares_in_the_image() {
         target: 7,
         glasses: false,
         form: Form::Card,
+        facing: None,
+        blink: 0.0,
     };
     let (scene, truth) = stage.shot(&person).unwrap();
     let images = stage.render_pair(&scene, Supersampling::default());

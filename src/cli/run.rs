@@ -3,10 +3,17 @@
 use super::pipeline_args::PipelineArgs;
 use anyhow::{Context, Result};
 use nico_gaze::calib::Calibration;
-use nico_gaze::capture::{latest::LatestFrame, spec::parse_source, FrameSource};
+use nico_gaze::capture::{
+    latest::LatestFrame,
+    spec::{parse_source, SourceSpec},
+    FrameSource,
+};
+use nico_gaze::eval::replay_truth::TruthSummary;
 use nico_gaze::eval::user_calib::UserCalibration;
 use nico_gaze::link::spec::parse_sink;
+use nico_gaze::link::Recorder;
 use nico_gaze::pipeline::{runner, GazePipeline, ModelSet, Profile};
+use nico_gaze::sim::stream::StreamManifest;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -60,6 +67,7 @@ pub fn run(args: Args) -> Result<()> {
     config.tracking &= !args.no_tracking;
     let models = ModelSet::load(&config)
         .context("refusing to start: a model is missing or does not match its spec")?;
+    let grid = calib.grid;
     let mut pipeline = GazePipeline::new(config, calib, models)?;
     if let Some(path) = args.user_calib {
         let user = UserCalibration::load(&path)?;
@@ -67,6 +75,13 @@ pub fn run(args: Args) -> Result<()> {
         pipeline.set_user_calibration(Some(user));
     }
     let spec = parse_source(&args.source)?;
+    // A simulated replay carries its truth: the run is scored against it at the end.
+    let truth = match &spec {
+        SourceSpec::Replay(replay) if replay.dir.join("stream.json").is_file() => {
+            Some(StreamManifest::load(&replay.dir).context("the replay's stream.json")?)
+        }
+        _ => None,
+    };
     // Live sources go through a capture thread that keeps only the newest pair
     // (latest-frame-wins); an unpaced replay feeds every frame in turn.
     let mut source: Box<dyn FrameSource + Send> = if spec.is_live() {
@@ -74,7 +89,7 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         spec.open()?
     };
-    let mut sink = parse_sink(&args.sink)?.open()?;
+    let sink = parse_sink(&args.sink)?.open()?;
     if let Some(path) = &sink.listen_on {
         eprintln!("pty sink: listen on {}", path.display());
     }
@@ -87,7 +102,18 @@ pub fn run(args: Args) -> Result<()> {
         max_frames: args.max_frames,
         ..runner::RunOptions::default()
     };
-    let mut stats = runner::run(&mut pipeline, source.as_mut(), sink.sink.as_mut(), &stop, options)?;
+    // One recorded message per frame of the stream, for each time a looping replay plays it.
+    let capacity = truth.as_ref().map_or(0, |m| {
+        let plays = args
+            .max_frames
+            .map_or(1, |n| n.div_ceil(m.frames.len().max(1) as u64));
+        m.frames.len() * plays.min(64) as usize
+    });
+    let mut sink = Recorder::new(sink.sink, capacity);
+    let mut stats = runner::run(&mut pipeline, source.as_mut(), &mut sink, &stop, options)?;
     eprintln!("final: {}", stats.line());
+    if let Some(manifest) = truth {
+        eprintln!("truth: {}", TruthSummary::new(&manifest, &grid, sink.gaze()));
+    }
     Ok(())
 }

@@ -63,9 +63,6 @@ enum Command {
         frames: u32,
         #[arg(long, default_value_t = 10.0)]
         fps: f64,
-        /// Frames between gaze target changes.
-        #[arg(long, default_value_t = 8)]
-        dwell_frames: u32,
         #[arg(long)]
         glasses: bool,
         /// How the person is rendered: `head` (3D head, eyes on the target) or `card` (flat photo).
@@ -223,7 +220,6 @@ fn report(command: &Command) -> Result<String> {
             photo,
             frames,
             fps,
-            dwell_frames,
             glasses,
             form,
         } => {
@@ -232,7 +228,6 @@ fn report(command: &Command) -> Result<String> {
             let spec = StreamSpec {
                 frames: *frames,
                 fps: *fps,
-                dwell_frames: *dwell_frames,
                 glasses: *glasses,
                 form: *form,
             };

@@ -8,6 +8,7 @@
 //! - [`methods`]: the networks, run through the live pipeline's own stage code.
 //! - [`run`]: one pass over a dataset → [`results::EvalResults`] (JSON, CSV).
 //! - [`report`]: tables per subset, figures, temporal and user-calibration studies.
+//! - [`replay_truth`]: a run over a simulated replay scored against its truth.
 //! - [`sweep`]: eyes-only and head-only sweeps on the simulator's 3D heads: do the networks
 //!   read the rendered eyes?
 //! - [`table`], [`plots`], [`temporal`], [`user_calib`], [`budget`], [`advise`], [`commands`].
@@ -19,6 +20,7 @@ pub mod dataset;
 pub mod methods;
 pub mod metrics;
 pub mod plots;
+pub mod replay_truth;
 pub mod report;
 pub mod results;
 pub mod run;

@@ -25,6 +25,6 @@ pub use listen::{listen, listen_reader, ListenStats};
 pub use message::{Message, MAX_PAYLOAD_LEN};
 pub use pty::PtySink;
 pub use serial::{Backoff, PortOpener, SerialSink, SystemPort};
-pub use sink::{CellSink, FrameWriter, StdoutSink, TextSink, Tracer};
+pub use sink::{CellSink, FrameWriter, Recorder, StdoutSink, TextSink, Tracer};
 pub use status::{HealthFlags, StatusPacket, StatusRepr};
 pub use wire::{Kind, Packet, WireError, CRC16, VERSION};

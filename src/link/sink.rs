@@ -4,6 +4,7 @@ use std::io::{self, Write};
 
 use super::error::LinkError;
 use super::frame::{encode_frame, Hex, MAX_FRAME_LEN};
+use super::gaze::GazeRepr;
 use super::message::Message;
 
 /// Anything that accepts messages for the motor controller.
@@ -169,5 +170,57 @@ mod tests {
     fn tracer_passes_errors_through() {
         let mut sink = Tracer::new(FrameWriter::new(Broken));
         assert!(matches!(sink.send(&msg()), Err(LinkError::Io(_))));
+    }
+}
+
+/// Keeps a copy of every gaze message its inner sink accepted, in a buffer sized at start (the
+/// messages past `capacity` are only counted): `nico-gaze run` scores a replay that carries
+/// truth with it, and tests read back what went out.
+#[derive(Debug)]
+pub struct Recorder<S> {
+    inner: S,
+    gaze: Vec<GazeRepr>,
+    overflow: u64,
+}
+
+impl<S: CellSink> Recorder<S> {
+    pub fn new(inner: S, capacity: usize) -> Recorder<S> {
+        Recorder {
+            inner,
+            gaze: Vec::with_capacity(capacity),
+            overflow: 0,
+        }
+    }
+
+    /// The gaze messages sent, in order.
+    pub fn gaze(&self) -> &[GazeRepr] {
+        &self.gaze
+    }
+
+    /// Gaze messages sent after the buffer was full.
+    pub fn overflow(&self) -> u64 {
+        self.overflow
+    }
+
+    pub fn get_ref(&self) -> &S {
+        &self.inner
+    }
+
+    pub fn into_inner(self) -> S {
+        self.inner
+    }
+}
+
+impl<S: CellSink> CellSink for Recorder<S> {
+    fn send(&mut self, msg: &Message) -> Result<(), LinkError> {
+        self.inner.send(msg)?;
+        if let Message::Gaze(g) = msg {
+            if self.gaze.len() < self.gaze.capacity() {
+                self.gaze.push(*g);
+            } else {
+                self.overflow += 1;
+            }
+        }
+        Ok(())
     }
 }

@@ -127,6 +127,8 @@ pub fn write_dataset(
                         target,
                         glasses: target >= GLASSES_FROM_TARGET,
                         form: spec.form,
+                        facing: None,
+                        blink: 0.0,
                     };
                     let (scene, truth) = stage.shot(&person)?;
                     let images = stage.render_pair(&scene, out.supersampling);

@@ -35,12 +35,18 @@ use std::sync::Arc;
 
 pub const EYE_RADIUS_MM: f64 = 12.0;
 pub const EYE_PROTRUSION_MM: f64 = 9.0;
+/// How far the iris centre of an eye in primary position lies above the line of its corners:
+/// the upper lid covers ≈ 1.5 mm of the 11.8 mm iris and the lower lid rests at the limbus, so
+/// the middle of a ≈ 10 mm fissure lies ≈ 1 mm below the iris centre.
+pub const IRIS_ABOVE_CORNERS_MM: f64 = 1.0;
 pub const IRIS_RADIUS_MM: f64 = 5.9;
 pub const PUPIL_RADIUS_MM: f64 = 1.75;
 pub const KAPPA_HORIZONTAL_DEG: f64 = 5.0;
 pub const KAPPA_VERTICAL_DEG: f64 = 1.5;
 pub const UPPER_LID_GAIN: f64 = 0.9;
 pub const LOWER_LID_GAIN: f64 = 0.35;
+/// How far the upper lid turns down over the globe to shut the eye in a blink.
+pub const BLINK_CLOSE_DEG: f64 = 40.0;
 /// Vertical size of the region the lids move in, as a fraction of the eye's half width (the
 /// horizontal size is the half width): the lids and the skin just above and below them move,
 /// the brows (≈ one half width above the corners) do not.
@@ -128,6 +134,10 @@ pub struct Eye {
     half_width: f64,
     /// Corner line height (y) at the eye centre, mm.
     corner_y: f64,
+    /// The photo's own optical axis (head frame) and its pitch (down, rad), measured from the
+    /// eyeball centre through the photo's iris: the lids in the photo belong to that pitch.
+    pub photo_axis: Vector3<f64>,
+    photo_pitch_down: f64,
 }
 
 /// A photo turned into a head, in the head frame (mm).
@@ -167,11 +177,14 @@ impl HeadModel {
     /// Builds the head from a photo, its landmarks and iris centres, and its scale
     /// (`mm_per_px`), with the origin at the midpoint of the four eye corners.
     ///
-    /// The photo's subject looks into the lens: each eyeball is placed so that its optical axis,
-    /// when the visual axis points back at the photographer (head −z), passes through the
-    /// photo's iris centre. The photo's lids were shaped for that eye position, so the rendered
-    /// eye looking straight ahead reproduces the photo, and any other direction is a rotation
-    /// away from it — the truth is the rendered axis, whatever the photo's own gaze was.
+    /// Each eyeball sits behind the midpoint of its eye's corners, [`IRIS_ABOVE_CORNERS_MM`]
+    /// higher (a common anatomical approximation; the corneal apex [`EYE_PROTRUSION_MM`] in
+    /// front of the corners). The
+    /// photo's own eye direction is measured from there through the photo's iris centre and
+    /// recorded ([`Eye::photo_axis`]); the photo's iris is never drawn (the eye opening is cut
+    /// out and the eyeball rendered), so the truth is the rendered axis whatever the photo's
+    /// subject looked at. The photo's lids belong to its own eye pitch: the lids move by the
+    /// rendered pitch relative to it.
     pub fn new(photo: Arc<Photo>, scan: &FaceScan, mm_per_px: f64) -> Result<Self, SimError> {
         let lm = &scan.landmarks_px;
         let px = |i: usize| [lm[i][0], lm[i][1]];
@@ -223,15 +236,19 @@ impl HeadModel {
                 side: if mid.x > 0.0 { 1.0 } else { -1.0 },
                 half_width: (a - b).norm() / 2.0,
                 corner_y: mid.y,
+                photo_axis: -Vector3::z(),
+                photo_pitch_down: 0.0,
             }
         });
         for (eye, iris) in eyes.iter_mut().zip(scan.iris_centres_px()) {
-            let apex = Point3::new(
-                (iris[0] - origin_px[0]) * mm_per_px,
-                (iris[1] - origin_px[1]) * mm_per_px,
-                eye.centre.z - EYE_PROTRUSION_MM,
-            );
-            eye.centre = apex - optical_from_visual(&-Vector3::z(), eye.side) * EYE_RADIUS_MM;
+            eye.centre.z += EYE_RADIUS_MM - EYE_PROTRUSION_MM;
+            eye.centre.y -= IRIS_ABOVE_CORNERS_MM;
+            // The photo's own eye direction: from the eyeball centre through its iris.
+            let dx = (iris[0] - origin_px[0]) * mm_per_px - eye.centre.x;
+            let dy = (iris[1] - origin_px[1]) * mm_per_px - eye.centre.y;
+            let dz = (EYE_RADIUS_MM.powi(2) - dx * dx - dy * dy).max(0.0).sqrt();
+            eye.photo_pitch_down = (dy / EYE_RADIUS_MM).clamp(-1.0, 1.0).asin();
+            eye.photo_axis = Vector3::new(dx, dy, -dz).normalize();
         }
         let iris_colour = EYE_CONTOURS.map(|c| iris_colour(&photo, &c.map(px)));
         // Skin: the cheeks below the eyes (landmarks 50 and 280) and the forehead (151).
@@ -263,7 +280,7 @@ impl HeadModel {
     }
 
     /// The head placed by `world_from_head` with both eyes fixating `fixation` (world), lids
-    /// following the eyes, and the glasses drawn or not. Returns the posed head with the visual
+    /// following the eyes and closed by `blink` (0 open … 1 shut), and the glasses drawn or not. Returns the posed head with the visual
     /// and optical axes it rendered.
     pub fn pose(
         self: &Arc<Self>,
@@ -271,6 +288,7 @@ impl HeadModel {
         fixation: &Point3<f64>,
         light_world: &Point3<f64>,
         glasses: Option<Glasses>,
+        blink: f64,
     ) -> PosedHead {
         let head_from_world = world_from_head.inverse();
         let fixation_h = head_from_world * fixation;
@@ -284,7 +302,7 @@ impl HeadModel {
         }
         let mut positions: Vec<[f32; 3]> = self.vertices.iter().map(|v| f32x3(&v.coords)).collect();
         for (eye, axis) in self.eyes.iter().zip(&axes) {
-            let pitch_down = axis.optical.y.asin();
+            let pitch_down = axis.optical.y.asin() - eye.photo_pitch_down;
             for (p, v) in positions.iter_mut().zip(&self.vertices) {
                 let dx = (v.x - eye.centre.x) / eye.half_width;
                 let dy = v.y - eye.corner_y;
@@ -294,8 +312,12 @@ impl HeadModel {
                     continue;
                 }
                 let vertical = (dy.abs() / 2.0).clamp(0.0, 1.0);
-                let gain = if dy < 0.0 { UPPER_LID_GAIN } else { LOWER_LID_GAIN };
-                let angle = gain * pitch_down * reach * vertical;
+                let angle = if dy < 0.0 {
+                    UPPER_LID_GAIN * pitch_down + blink.clamp(0.0, 1.0) * BLINK_CLOSE_DEG.to_radians()
+                } else {
+                    LOWER_LID_GAIN * pitch_down
+                } * reach
+                    * vertical;
                 let turned =
                     eye.centre + Rotation3::from_axis_angle(&Vector3::x_axis(), angle) * (v - eye.centre);
                 *p = f32x3(&turned.coords);

@@ -21,6 +21,7 @@ pub mod image;
 pub mod mesh;
 pub mod output;
 pub mod photometric;
+pub mod protocol;
 pub mod raytable;
 pub mod rng;
 pub mod scene;

@@ -87,9 +87,15 @@ pub struct Person<'a> {
     pub photo: &'a FacePhoto,
     /// Eye midpoint, left camera frame, mm.
     pub head: Point3<f64>,
+    /// Target number (1–20), or 0: the robot (the cameras' midpoint).
     pub target: u8,
     pub glasses: bool,
     pub form: Form,
+    /// Where the 3D head's face points; `None`: where the eye–head split puts it for this gaze
+    /// (`eyehead::head_facing`), i.e. the head at rest after the shift.
+    pub facing: Option<Vector3<f64>>,
+    /// Lids closed by this much (0 open … 1 shut), 3D heads only.
+    pub blink: f64,
 }
 
 /// How a person is rendered.
@@ -164,7 +170,11 @@ impl Stage {
     /// The scene with the person's card turned to the target, and its truth. Fails when the head
     /// point is not in front of both eyes.
     pub fn shot(&self, person: &Person) -> Result<(Scene, SceneTruth), SimError> {
-        let target = self.target_point(person.target)?;
+        let at_robot = person.target == 0;
+        let target = match at_robot {
+            true => self.robot_point(),
+            false => self.target_point(person.target)?,
+        };
         let gaze = (target - person.head)
             .try_normalize(1e-9)
             .ok_or_else(|| SimError::Invalid("the head is at the target".into()))?;
@@ -185,7 +195,7 @@ impl Stage {
                 let facing =
                     head_facing(&(robot - person.head), &gaze, &self.up()).ok_or_else(not_upright)?;
                 let pose = world_from_head(&person.head, &facing, &self.up()).ok_or_else(not_upright)?;
-                let posed = self.posed_head(person.photo, pose, &target, person.glasses)?;
+                let posed = self.posed_head(person.photo, pose, &target, person.glasses, person.blink)?;
                 let centres = posed.eye_centres();
                 let world = |v: &Vector3<f64>| -> [f64; 3] { (pose.rotation * v).into() };
                 let eyes = EyesTruth {
@@ -212,13 +222,22 @@ impl Stage {
             });
         }
         let yp = YawPitch::from_vector(&gaze);
-        let centre_table = self
-            .calib
-            .grid
-            .target_centre(person.target)
-            .expect("checked above");
+        // The robot is not on the table: its point is given as the table point below it.
+        let centre_table = match at_robot {
+            true => {
+                let p = self.calib.table.camera_from_table.inverse() * target;
+                nalgebra::Point2::new(p.x, p.y)
+            }
+            false => self
+                .calib
+                .grid
+                .target_centre(person.target)
+                .expect("checked above"),
+        };
         let truth = SceneTruth {
             target: person.target,
+            looking_at_robot: at_robot,
+            blink: person.blink,
             glasses: person.glasses,
             photo: person.photo.name.clone(),
             head_mm: person.head.coords.into(),
@@ -250,6 +269,7 @@ impl Stage {
         world_from_head: Pose,
         fixation: &Point3<f64>,
         glasses: bool,
+        blink: f64,
     ) -> Result<PosedHead, SimError> {
         let model = photo.head.as_ref().ok_or_else(|| {
             SimError::Invalid(format!(
@@ -259,7 +279,7 @@ impl Stage {
         })?;
         let light = self.robot_point() + self.up() * LIGHT_ABOVE_MM;
         let glasses = glasses.then_some(photo.glasses_drawn).flatten();
-        Ok(model.pose(world_from_head, fixation, &light, glasses))
+        Ok(model.pose(world_from_head, fixation, &light, glasses, blink))
     }
 
     /// The stage with only a posed 3D head in it (no truth): for sweeps that pose the head and
@@ -272,7 +292,7 @@ impl Stage {
         fixation: &Point3<f64>,
         glasses: bool,
     ) -> Result<(Scene, [f64; 2]), SimError> {
-        let posed = self.posed_head(photo, *world_from_head, fixation, glasses)?;
+        let posed = self.posed_head(photo, *world_from_head, fixation, glasses, 0.0)?;
         let in_head = posed.mean_visual_yaw_pitch_deg();
         let scene = Scene {
             patches: vec![self.display.clone(), self.table_top.clone()],
@@ -296,7 +316,9 @@ impl Stage {
             .collect();
         ViewTruth {
             head_px: project(&person.head),
-            target_px: centres.get(person.target as usize - 1).copied().flatten(),
+            target_px: (person.target as usize)
+                .checked_sub(1)
+                .and_then(|k| centres.get(k).copied().flatten()),
             target_centres_px: centres,
         }
     }

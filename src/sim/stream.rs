@@ -1,11 +1,14 @@
-//! Replay streams: N stereo frames of one person whose head drifts smoothly while the gaze jumps
-//! between targets, written as `DIR/000000_l.png`, `DIR/000000_r.png`, … and `DIR/stream.json`
-//! (frame rate, timestamps, per-frame truth). The demo and the benchmarks replay them.
+//! Replay streams: N stereo frames of one person whose head drifts smoothly while they follow
+//! the paper's protocol as motion (`protocol`: fixations on squares, glances at the robot,
+//! blinks, the head following each gaze shift with a lag), written as `DIR/000000_l.png`,
+//! `DIR/000000_r.png`, … and `DIR/stream.json` (frame rate, timestamps, per-frame truth). The
+//! README's main command, the demo and the benchmarks replay them.
 
+use super::eyehead::head_facing;
 use super::face::FacePhoto;
 use super::image::load;
 use super::output::{create_dir, read_json, write_json, OutputSettings};
-use super::rng::SplitMix64;
+use super::protocol::{head_follow, Look, Protocol};
 use super::stage::{head_position, Form, Person, Stage};
 use super::truth::SceneTruth;
 use super::SimError;
@@ -21,8 +24,6 @@ pub const STREAM_SCHEMA: u32 = 1;
 pub struct StreamSpec {
     pub frames: u32,
     pub fps: f64,
-    /// Frames between target changes.
-    pub dwell_frames: u32,
     pub glasses: bool,
     pub form: Form,
 }
@@ -32,7 +33,6 @@ impl Default for StreamSpec {
         Self {
             frames: 40,
             fps: 10.0,
-            dwell_frames: 8,
             glasses: false,
             form: Form::Head,
         }
@@ -101,13 +101,10 @@ pub fn write_stream(
     out: &OutputSettings,
     dir: &Path,
 ) -> Result<StreamManifest, SimError> {
-    if spec.frames == 0 || spec.fps <= 0.0 || !spec.fps.is_finite() || spec.dwell_frames == 0 {
-        return Err(SimError::Invalid(
-            "a stream needs frames > 0, fps > 0 and dwell > 0".into(),
-        ));
+    if spec.frames == 0 || spec.fps <= 0.0 || !spec.fps.is_finite() {
+        return Err(SimError::Invalid("a stream needs frames > 0 and fps > 0".into()));
     }
     create_dir(dir)?;
-    let mut rng = SplitMix64::new(out.seed);
     let targets = stage.calib.grid.target_count() as u64;
     let size = stage.image_size();
     let mut manifest = StreamManifest {
@@ -116,20 +113,33 @@ pub fn write_stream(
         image_size: [size.width, size.height],
         frames: Vec::with_capacity(spec.frames as usize),
     };
-    let mut target = 1u8;
+    let protocol = Protocol::new(out.seed, spec.frames as f64 / spec.fps, targets as u8);
+    let mut facing: Option<Vector3<f64>> = None;
     for index in 0..spec.frames {
-        if index % spec.dwell_frames == 0 {
-            // A new target, never the same twice in a row.
-            let next = 1 + (rng.next_u64() % (targets - 1)) as u8;
-            target = if next >= target { next + 1 } else { next };
-        }
         let t = index as f64 / spec.fps;
+        let target = match protocol.at(t).map(|f| f.look) {
+            Some(Look::Cell(c)) => c,
+            _ => 0,
+        };
+        let head = head_position(&stage.calib, &sway(t));
+        // The head follows the eye–head split's goal for this gaze with a lag.
+        let look_at = match target {
+            0 => stage.robot_point(),
+            n => stage.target_point(n)?,
+        };
+        let goal = head_facing(&(stage.robot_point() - head), &(look_at - head), &stage.up());
+        if let Some(goal) = goal {
+            let f = facing.map_or(goal, |f| f + (goal - f) * head_follow(1.0 / spec.fps));
+            facing = Some(f.normalize());
+        }
         let person = Person {
             photo,
-            head: head_position(&stage.calib, &sway(t)),
+            head,
             target,
             glasses: spec.glasses,
             form: spec.form,
+            facing,
+            blink: protocol.blink(t),
         };
         let (scene, truth) = stage.shot(&person)?;
         let images = stage.render_pair(&scene, out.supersampling);

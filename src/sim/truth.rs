@@ -52,8 +52,14 @@ pub struct ViewTruth {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneTruth {
-    /// Target number (1–20) the person looks at.
+    /// Target number (1–20) the person looks at; 0 while looking at the robot.
     pub target: u8,
+    /// The person looks at the robot (the cameras' midpoint) rather than at a square.
+    #[serde(default)]
+    pub looking_at_robot: bool,
+    /// How far the lids are closed (0 open … 1 shut, a blink).
+    #[serde(default)]
+    pub blink: f64,
     /// Whether the card wears the drawn glasses (the paper's protocol: targets 11–20).
     pub glasses: bool,
     /// Photo name on the head card.
@@ -68,7 +74,8 @@ pub struct SceneTruth {
     pub gaze_dir: [f64; 3],
     /// The same direction as the paper's (yaw, pitch) in the left camera frame, degrees.
     pub gaze_yaw_pitch_deg: [f64; 2],
-    /// Target centre, left camera frame and table coordinates (mm).
+    /// Target centre, left camera frame and table coordinates (mm). While looking at the robot:
+    /// the cameras' midpoint, and the table point below it.
     pub target_centre_mm: [f64; 3],
     pub target_centre_table_mm: [f64; 2],
     /// Table plane pose (table → left camera), as in the calibration file.
