@@ -236,6 +236,10 @@ impl<S: FrameSource, C: Clock> FrameSource for FaultInjector<S, C> {
     fn dimensions(&self) -> (u32, u32) {
         self.inner.dimensions()
     }
+
+    fn is_live(&self) -> bool {
+        self.inner.is_live()
+    }
 }
 
 #[cfg(test)]

@@ -35,6 +35,13 @@ pub trait FrameSource {
 
     /// Width and height of the frames this source yields, to size [`StereoFrame`] buffers.
     fn dimensions(&self) -> (u32, u32);
+
+    /// Whether frame timestamps are real capture times on the monotonic clock. An unpaced replay
+    /// stamps frames on its own virtual timeline (frame k at start + k / fps), on which a
+    /// frame's age says nothing: the live loop then measures latency from receipt.
+    fn is_live(&self) -> bool {
+        true
+    }
 }
 
 impl<S: FrameSource + ?Sized> FrameSource for Box<S> {
@@ -46,6 +53,9 @@ impl<S: FrameSource + ?Sized> FrameSource for Box<S> {
     }
     fn dimensions(&self) -> (u32, u32) {
         (**self).dimensions()
+    }
+    fn is_live(&self) -> bool {
+        (**self).is_live()
     }
 }
 

@@ -149,6 +149,10 @@ impl<C: Clock> FrameSource for ReplaySource<C> {
     fn dimensions(&self) -> (u32, u32) {
         self.dimensions
     }
+
+    fn is_live(&self) -> bool {
+        self.realtime
+    }
 }
 
 /// Reads into the reused buffer (grows to the largest file once, then no allocation).

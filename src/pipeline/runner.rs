@@ -151,6 +151,7 @@ fn run_on_workers(
         ..RunStats::default()
     };
     let max_age_us = pipeline.config().max_age_ms * 1000;
+    let live = source.is_live();
     let (mut gaze_seq, mut status_seq) = (0u32, 0u32);
     let mut last_status = stats.started_us;
     let (mut camera_ok, mut reconnecting, mut serial_ok) = (true, false, true);
@@ -160,7 +161,10 @@ fn run_on_workers(
                 camera_ok = true;
                 reconnecting = false;
                 let received = monotonic_us();
-                let age = age_at_receipt(frame.timestamp_us, received);
+                let age = match live {
+                    true => age_at_receipt(frame.timestamp_us, received),
+                    false => 0,
+                };
                 let outcome = pipeline.process(&frame.left, &frame.right, frame.timestamp_us)?;
                 stats.frames += 1;
                 stats.detections += u64::from(outcome.detected);
