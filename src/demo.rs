@@ -31,23 +31,6 @@ impl fmt::Display for DemoRow {
     }
 }
 
-/// A head 700 mm beyond the board centre and 300 mm above the table, on the person's side.
-pub fn default_head(calib: &Calibration) -> Point3<f64> {
-    let g = &calib.grid;
-    let centre = calib.table.camera_from_table
-        * Point3::new(
-            g.square_mm * (g.cols() as f64 - 2.0) / 2.0,
-            g.square_mm * (g.rows() as f64 - 2.0) / 2.0,
-            0.0,
-        );
-    let mut normal = calib.table.normal();
-    if normal.dot(&(-centre.coords)) < 0.0 {
-        normal = -normal;
-    }
-    let away = centre.coords - normal * centre.coords.dot(&normal);
-    centre + away.normalize() * 700.0 + normal * 300.0
-}
-
 /// Runs the demo for every target, with the gaze rotated by `gaze_error_deg` about the vertical.
 pub fn run(
     calib: &Calibration,

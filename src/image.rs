@@ -1,6 +1,8 @@
 //! 8-bit RGB images in preallocated buffers: what frame sources fill and what crops sample from.
 //! Pixel centres sit at integer coordinates, as in the camera models.
 
+pub mod font;
+
 use thiserror::Error;
 
 #[derive(Debug, Clone, PartialEq, Eq, Error)]

@@ -17,5 +17,6 @@ pub mod image;
 pub mod infer;
 pub mod link;
 pub mod pipeline;
+pub mod rng;
 pub mod sim;
 pub mod vision;

@@ -298,7 +298,7 @@ fn main() -> Result<()> {
                 .context("refusing to start: a model is missing or does not match its spec")?;
             let mut pipeline = GazePipeline::new(config, calib, models)?;
             if let Some(path) = user_calib {
-                let user = nico_gaze::eval::user_calib::UserCalibration::load(&path)?;
+                let user = nico_gaze::calib::UserCalibration::load(&path)?;
                 tracing::info!(participant = %user.participant, "applying a user calibration");
                 pipeline.set_user_calibration(Some(user));
             }
@@ -471,7 +471,7 @@ fn main() -> Result<()> {
             gaze_error_deg,
         } => {
             let calib = Calibration::load(&calib)?;
-            let head = nico_gaze::demo::default_head(&calib);
+            let head = nico_gaze::calib::default_head(&calib);
             println!(
                 "head at ({:.0}, {:.0}, {:.0}) mm in the left camera frame",
                 head.x, head.y, head.z

@@ -6,6 +6,7 @@ mod common;
 
 use common::{cases, f, fixture, m3, v3};
 use nalgebra::Point3;
+use nico_gaze::calib::user::CorrectionKind;
 use nico_gaze::calib::Calibration;
 use nico_gaze::eval::advise::{advise, ErrorModel};
 use nico_gaze::eval::budget::{geometry_budget, BudgetCase};
@@ -13,7 +14,7 @@ use nico_gaze::eval::metrics::{evaluate, Summary};
 use nico_gaze::eval::report::{write_report, ReportOptions};
 use nico_gaze::eval::run::{evaluate_dataset, EvalSetup, HeadSource, PERFECT};
 use nico_gaze::eval::synthetic::{truth_only_pairs, SceneSpec};
-use nico_gaze::eval::user_calib::{calibration_cells, leave_cells_out, CorrectionKind};
+use nico_gaze::eval::user_calib::{calibration_cells, leave_cells_out};
 use nico_gaze::eval::{temporal, EvalDataset, EvalResults, SampleResult, SyntheticGaze};
 use nico_gaze::geometry::gaze::YawPitch;
 use nico_gaze::geometry::pose;
@@ -273,7 +274,7 @@ fn geometry_budget_is_zero_without_noise_and_grows_with_it() {
 #[test]
 fn advice_hit_rates_fall_with_noise_and_bigger_squares_help() {
     let calib = calib();
-    let head = nico_gaze::demo::default_head(&calib);
+    let head = nico_gaze::calib::default_head(&calib);
     let gaussian = |sigma_deg| ErrorModel::Gaussian {
         sigma_deg,
         bias_deg: [0.0, 0.0],

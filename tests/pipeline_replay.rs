@@ -142,7 +142,7 @@ fn int8_eth_xgaze_stays_within_a_degree_of_f32_on_real_faces() {
 
 #[test]
 fn a_user_calibration_shifts_the_live_gaze_by_its_offset() {
-    use nico_gaze::eval::user_calib::{CorrectionKind, UserCalibration};
+    use nico_gaze::calib::user::{CorrectionKind, UserCalibration};
     use nico_gaze::geometry::gaze::YawPitch;
     let frames = replay_frames(1);
     let f = &frames[0];

@@ -9,9 +9,9 @@ use nico_gaze::geometry::{
     table::{GridLayout, TablePlane},
     Camera, ImageSize, Pinhole, Pose, RadialTangential,
 };
+use nico_gaze::image::font;
 use nico_gaze::sim::{
     face::FacePhoto,
-    font,
     image::PixelFormat,
     raytable::RayTable,
     scene::{render, Scene, Supersampling},

@@ -5,7 +5,7 @@
 mod common;
 
 use common::repo;
-use nico_gaze::eval::user_calib::{CorrectionKind, UserCalibration};
+use nico_gaze::calib::user::{CorrectionKind, UserCalibration};
 use nico_gaze::eval::user_session::{record, UserArgs};
 use nico_gaze::pipeline::Profile;
 

@@ -18,9 +18,11 @@ mod mei_init;
 mod mono;
 pub mod overlay;
 mod plane;
+mod protocol;
 mod report;
 mod stereo;
 mod summary;
+pub mod user;
 mod zhang;
 
 pub use bearing::{bearing_agreement, BearingAgreement};
@@ -35,5 +37,7 @@ pub use mono::{
     calibrate_camera, CalibOptions, DroppedView, MonoCalibration, ParamEstimate, ViewFit, MIN_VIEWS,
 };
 pub use plane::{fit_table_plane, TablePlaneFit};
+pub use protocol::default_head;
 pub use stereo::{calibrate_stereo, StereoCalibration, StereoViewFit};
 pub use summary::Summary;
+pub use user::UserCalibration;

@@ -9,7 +9,7 @@ use crate::geometry::{
     table::{GridLayout, TablePlane},
     Camera,
 };
-use crate::sim::font;
+use crate::image::font;
 use image::{Rgb, RgbImage};
 use nalgebra::{Point2, Point3, Vector3};
 

@@ -4,6 +4,7 @@
 
 use super::clock::{Clock, MonotonicClock};
 use super::{CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
+use crate::rng::SplitMix64;
 use std::path::PathBuf;
 
 /// Probabilities are per delivered pair (drop: per pair read from the inner source).
@@ -63,38 +64,10 @@ pub struct FaultStats {
     pub disconnected_calls: u64,
 }
 
-/// SplitMix64: tiny, fast, and good enough for picking faults; our own so a seed means the same
-/// faults on every platform and crate version.
-#[derive(Debug, Clone)]
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn chance(&mut self, p: f64) -> bool {
-        self.unit() < p
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n.max(1) as u64) as usize
-    }
-}
-
 pub struct FaultInjector<S, C: Clock = MonotonicClock> {
     inner: S,
     config: FaultConfig,
-    rng: Rng,
+    rng: SplitMix64,
     clock: C,
     stats: FaultStats,
     down_for: u32,
@@ -120,7 +93,7 @@ impl<S: FrameSource, C: Clock> FaultInjector<S, C> {
         Self {
             inner,
             config,
-            rng: Rng(seed),
+            rng: SplitMix64::new(seed),
             clock,
             stats: FaultStats::default(),
             down_for: 0,

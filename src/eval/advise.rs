@@ -8,7 +8,7 @@ use super::synthetic::{gaussian_pair, perturb, tangent_offset};
 use super::EvalError;
 use crate::calib::Calibration;
 use crate::geometry::table::Ray;
-use crate::sim::rng::SplitMix64;
+use crate::rng::SplitMix64;
 use nalgebra::Point3;
 use rayon::prelude::*;
 use serde::Serialize;

@@ -8,7 +8,7 @@ use super::run::{evaluate_dataset, EvalSetup, HeadSource, PERFECT};
 use super::synthetic::gaussian_pair;
 use super::{EvalDataset, EvalError};
 use crate::calib::{fit_table_plane, Calibration, ViewCorners};
-use crate::sim::rng::SplitMix64;
+use crate::rng::SplitMix64;
 use nalgebra::Point2;
 use serde::Serialize;
 

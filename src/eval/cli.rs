@@ -4,8 +4,8 @@ use super::advise::{advise, ErrorModel};
 use super::methods::NetworkOptions;
 use super::report::{main_table, save_user_calibrations, write_report, ReportOptions};
 use super::run::{evaluate_dataset, EvalSetup, HeadSource};
-use super::user_calib::CorrectionKind;
 use super::{plots, write_bytes, EvalDataset, EvalError, EvalResults, SyntheticGaze};
+use crate::calib::user::CorrectionKind;
 use crate::calib::Calibration;
 use crate::pipeline::{PipelineConfig, Profile};
 use clap::{Args, ValueEnum};
@@ -253,7 +253,7 @@ pub fn run_advise(args: &AdviseArgs) -> Result<String, EvalError> {
     let head = match args.head.as_deref() {
         Some([x, y, z]) => Point3::new(*x, *y, *z),
         Some(_) => return Err(EvalError::Invalid("--head takes three values: x,y,z (mm)".into())),
-        None => crate::demo::default_head(&calib),
+        None => crate::calib::default_head(&calib),
     };
     if !(0.0..=1.0).contains(&args.hit_rate) || args.draws == 0 {
         return Err(EvalError::Invalid(

@@ -30,7 +30,6 @@ pub use dataset::{EvalDataset, PairEntry, PairTruth, Skipped};
 pub use metrics::{SampleMetrics, Summary};
 pub use results::{EvalResults, SampleResult};
 pub use synthetic::SyntheticGaze;
-pub use user_calib::UserCalibration;
 
 use std::path::PathBuf;
 

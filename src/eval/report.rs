@@ -4,8 +4,9 @@
 
 use super::metrics::Summary;
 use super::results::{EvalResults, SampleResult};
-use super::user_calib::{calibration_cells, leave_cells_out, CorrectionKind, Fixation, UserCalibration};
+use super::user_calib::{calibration_cells, leave_cells_out};
 use super::{plots, table, temporal, write_bytes, EvalError};
+use crate::calib::user::{CorrectionKind, Fixation, UserCalibration};
 use crate::calib::Calibration;
 use nalgebra::{Point3, Vector3};
 use std::collections::BTreeMap;

@@ -9,7 +9,7 @@ use super::results::{EvalResults, SampleResult, RESULTS_SCHEMA};
 use super::synthetic::{gaussian_pair, SyntheticGaze};
 use super::EvalError;
 use crate::calib::Calibration;
-use crate::sim::rng::SplitMix64;
+use crate::rng::SplitMix64;
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Point2, Point3, Vector3};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -6,7 +6,7 @@
 use super::dataset::{PairEntry, PairTruth};
 use crate::calib::Calibration;
 use crate::geometry::gaze::YawPitch;
-use crate::sim::rng::SplitMix64;
+use crate::rng::SplitMix64;
 use nalgebra::{Point3, Rotation3, Unit, Vector3};
 use serde::{Deserialize, Serialize};
 

@@ -1,8 +1,8 @@
 //! `nico-gaze calibrate user`: record k fixations on known cells through the live pipeline and fit
 //! the person's correction ([`UserCalibration`]) for `nico-gaze run --user-calib`.
 
-use super::user_calib::{CorrectionKind, Fixation, UserCalibration};
 use super::EvalError;
+use crate::calib::user::{CorrectionKind, Fixation, UserCalibration};
 use crate::calib::Calibration;
 use crate::capture::{spec::parse_source, Recovery, StereoFrame};
 use crate::geometry::metrics::angular_error_3d_deg;

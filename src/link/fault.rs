@@ -4,6 +4,7 @@
 //! [`FrameWriter`](super::FrameWriter) produces), so faults hit whole frames
 //! the way a noisy UART or a flaky USB adapter does.
 
+use crate::rng::SplitMix64;
 use std::io::{self, Write};
 
 /// Percent chances per frame; they are exclusive (at most one fault a frame)
@@ -40,7 +41,7 @@ impl<W: Write> FaultInjector<W> {
         FaultInjector {
             inner,
             config,
-            rng: SplitMix64(seed),
+            rng: SplitMix64::new(seed),
             stats: FaultStats::default(),
         }
     }
@@ -59,7 +60,7 @@ impl<W: Write> FaultInjector<W> {
 
     /// A random index below `len` (which must be non-zero).
     fn index(&mut self, len: usize) -> usize {
-        (self.rng.next() % len as u64) as usize
+        (self.rng.next_u64() % len as u64) as usize
     }
 }
 
@@ -69,7 +70,7 @@ impl<W: Write> Write for FaultInjector<W> {
             return Ok(0);
         }
         let c = self.config;
-        let roll = (self.rng.next() % 100) as u8;
+        let roll = (self.rng.next_u64() % 100) as u8;
         let mut bound = c.drop_pct;
         if roll < bound {
             self.stats.dropped += 1;
@@ -83,7 +84,7 @@ impl<W: Write> Write for FaultInjector<W> {
             copy[..len].copy_from_slice(&frame[..len]);
             let at = self.index(len);
             // A non-zero XOR so the byte really changes.
-            copy[at] ^= (self.rng.next() % 255) as u8 + 1;
+            copy[at] ^= (self.rng.next_u64() % 255) as u8 + 1;
             self.inner.write_all(&copy[..len])?;
             return Ok(len);
         }
@@ -108,20 +109,6 @@ impl<W: Write> Write for FaultInjector<W> {
 
     fn flush(&mut self) -> io::Result<()> {
         self.inner.flush()
-    }
-}
-
-/// SplitMix64: tiny, seedable, good enough to pick faults.
-#[derive(Debug)]
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
     }
 }
 

@@ -72,7 +72,7 @@ pub struct GazePipeline {
     /// What tract runs the gaze network on: its own pool (charged to tract by the counting
     /// allocator), or the calling thread alone.
     gaze_executor: Executor,
-    user_calibration: Option<crate::eval::user_calib::UserCalibration>,
+    user_calibration: Option<crate::calib::UserCalibration>,
 }
 
 fn micros(since: Instant) -> u32 {
@@ -173,7 +173,7 @@ impl GazePipeline {
 
     /// A per-person correction fitted from a few fixations (`nico-gaze report --save-user-calib`),
     /// applied to every gaze direction before the ray is cut with the table.
-    pub fn set_user_calibration(&mut self, calibration: Option<crate::eval::user_calib::UserCalibration>) {
+    pub fn set_user_calibration(&mut self, calibration: Option<crate::calib::UserCalibration>) {
         self.user_calibration = calibration;
     }
 

@@ -4,12 +4,12 @@
 //! both views, from `project`.
 
 use super::output::{create_dir, read_json, write_json, OutputSettings};
-use super::rng::SplitMix64;
 use super::scene::{render, Patch, Scene};
 use super::texture::{Board, Texture};
 use super::truth::PoseJson;
 use super::SimError;
 use crate::geometry::{stereo::StereoRig, table::GridLayout, Camera, Pose};
+use crate::rng::SplitMix64;
 use nalgebra::{Point2, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;

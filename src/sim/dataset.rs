@@ -5,10 +5,10 @@
 
 use super::face::FacePhoto;
 use super::output::{create_dir, read_json, write_json, OutputSettings};
-use super::rng::SplitMix64;
 use super::stage::{head_position, Person, Stage};
 use super::truth::SceneTruth;
 use super::SimError;
+use crate::rng::SplitMix64;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

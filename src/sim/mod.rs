@@ -2,7 +2,7 @@
 //! camera models, with exact truth, for testing every stage without a robot.
 //!
 //! - [`raytable`]: per-pixel bearings of a camera, cached; [`scene`]: patches and the renderer;
-//!   [`texture`] and [`font`]: analytic checkerboards, the numbered display, photos.
+//!   [`texture`] and [`crate::image::font`]: analytic checkerboards, the numbered display, photos.
 //! - [`face`]: photo head cards; [`stage`]: the NICO scene (table, display, person) and its truth
 //!   ([`truth`]).
 //! - [`photometric`]: blur, vignetting, noise, gamma, JPEG; [`image`]: frames and files.
@@ -13,12 +13,10 @@ pub mod calibset;
 pub mod cli;
 pub mod dataset;
 pub mod face;
-pub mod font;
 pub mod image;
 pub mod output;
 pub mod photometric;
 pub mod raytable;
-pub mod rng;
 pub mod scene;
 pub mod stage;
 pub mod stream;

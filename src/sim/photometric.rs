@@ -3,8 +3,8 @@
 //! seeded per frame so a dataset renders byte-identically on any machine and thread count.
 
 use super::image::{jpeg_round_trip, LinearImage, PixelFormat};
-use super::rng::gaussian_at;
 use super::SimError;
+use crate::rng::gaussian_at;
 use image::DynamicImage;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -220,11 +220,11 @@ impl Stage {
     }
 }
 
-/// The paper's protocol position opposite the robot (`demo::default_head`), moved by `offset`
+/// The paper's protocol position opposite the robot (`calib::default_head`), moved by `offset`
 /// given in table axes (x along the board, y away from the robot, z up), mm.
 pub fn head_position(calib: &Calibration, offset: &Vector3<f64>) -> Point3<f64> {
     let r = calib.table.camera_from_table.rotation;
-    crate::demo::default_head(calib) + r * Vector3::new(offset.x, offset.y, 0.0) + table_up(calib) * offset.z
+    crate::calib::default_head(calib) + r * Vector3::new(offset.x, offset.y, 0.0) + table_up(calib) * offset.z
 }
 
 /// Unit table normal pointing to the cameras' side (up).

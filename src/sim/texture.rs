@@ -2,8 +2,8 @@
 //! colour of each sample is exact, so edges are as sharp as the supersampling makes them); photos
 //! are bilinear over a small bitmap.
 
-use super::font;
 use crate::geometry::table::GridLayout;
+use crate::image::font;
 use std::sync::Arc;
 
 /// Linear RGB in [0, 1].

@@ -1,7 +1,9 @@
-//! Seeded randomness. A small SplitMix64 generator for scene sampling, and counter-based noise
-//! (a hash of seed and pixel index) so noisy frames are identical whatever the thread schedule.
+//! Seeded randomness, one generator for the whole crate: SplitMix64 for scene sampling, the
+//! evaluation's noise models and the fault injectors (our own, so a seed means the same draws on
+//! every platform and crate version), and counter-based noise (a hash of seed and pixel index) so
+//! noisy frames are identical whatever the thread schedule.
 
-/// SplitMix64: tiny, fast, and good enough for poses and jitter.
+/// SplitMix64: tiny, fast, and good enough for poses, jitter and picking faults.
 #[derive(Debug, Clone)]
 pub struct SplitMix64 {
     state: u64,
@@ -25,6 +27,16 @@ impl SplitMix64 {
     /// Uniform in [lo, hi).
     pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
         lo + (hi - lo) * self.uniform()
+    }
+
+    /// True with probability `p`.
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.uniform() < p
+    }
+
+    /// Uniform in 0..n (0 when n is 0).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n.max(1) as u64) as usize
     }
 }
 

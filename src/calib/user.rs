@@ -1,0 +1,199 @@
+//! Per-user calibration: a person's gaze bias (the eye's kappa angle, the model's systematic error
+//! for that face) learned from a few fixations on known cells, then applied live. Angles are
+//! relative to the head → left camera ray, so a correction learned at one head position carries
+//! over to another. A runtime concept (the live loop applies it), so it lives beside the rig
+//! calibration; the studies of it stay in `eval::user_calib`.
+
+use super::CalibError;
+use crate::geometry::gaze::YawPitch;
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const USER_CALIB_SCHEMA: u32 = 1;
+
+/// Ridge weight pulling the affine part towards the identity: with few fixations an unregularised
+/// 2×3 fit follows the noise.
+const AFFINE_RIDGE: f64 = 0.05;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum CorrectionKind {
+    /// A constant yaw/pitch offset.
+    Offset,
+    /// (yaw, pitch) ↦ A·(yaw, pitch) + b, ridge-regularised towards A = I.
+    Affine,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UserCalibration {
+    pub schema: u32,
+    pub participant: String,
+    pub kind: CorrectionKind,
+    /// Rows: corrected yaw, corrected pitch = row · (yaw, pitch, 1), head-relative radians.
+    pub matrix: [[f64; 3]; 2],
+    pub fixations: usize,
+}
+
+/// Angles of `direction` relative to the ray from `head` to the left camera.
+fn relative(direction: &Vector3<f64>, head: &Point3<f64>) -> YawPitch {
+    let yp = YawPitch::from_vector(direction);
+    let ray = YawPitch::from_vector(&(-head.coords));
+    YawPitch::new(yp.yaw - ray.yaw, yp.pitch - ray.pitch)
+}
+
+fn absolute(rel: YawPitch, head: &Point3<f64>) -> Vector3<f64> {
+    let ray = YawPitch::from_vector(&(-head.coords));
+    YawPitch::new(rel.yaw + ray.yaw, rel.pitch + ray.pitch)
+        .to_vector()
+        .into_inner()
+}
+
+/// One fixation: what the model said and where the person really looked, from `head`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fixation {
+    pub head: Point3<f64>,
+    pub estimate: Vector3<f64>,
+    pub truth: Vector3<f64>,
+}
+
+impl UserCalibration {
+    pub fn identity(participant: &str) -> Self {
+        Self {
+            schema: USER_CALIB_SCHEMA,
+            participant: participant.to_owned(),
+            kind: CorrectionKind::Offset,
+            matrix: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            fixations: 0,
+        }
+    }
+
+    /// Fits the correction; `Invalid` without fixations.
+    pub fn fit(participant: &str, fixations: &[Fixation], kind: CorrectionKind) -> Result<Self, CalibError> {
+        if fixations.is_empty() {
+            return Err(invalid_fixations(
+                "a user calibration needs at least one fixation",
+            ));
+        }
+        let pairs: Vec<(YawPitch, YawPitch)> = fixations
+            .iter()
+            .map(|f| (relative(&f.estimate, &f.head), relative(&f.truth, &f.head)))
+            .collect();
+        let n = pairs.len() as f64;
+        let mut calib = Self::identity(participant);
+        calib.kind = kind;
+        calib.fixations = fixations.len();
+        match kind {
+            CorrectionKind::Offset => {
+                calib.matrix[0][2] = pairs.iter().map(|(e, t)| t.yaw - e.yaw).sum::<f64>() / n;
+                calib.matrix[1][2] = pairs.iter().map(|(e, t)| t.pitch - e.pitch).sum::<f64>() / n;
+            }
+            CorrectionKind::Affine => {
+                // Normal equations of Σ‖M·x − t‖² + λ‖M_lin − I‖², x = (yaw, pitch, 1).
+                let mut xtx = Matrix3::zeros();
+                let mut xty = [Vector3::zeros(), Vector3::zeros()];
+                for (e, t) in &pairs {
+                    let x = Vector3::new(e.yaw, e.pitch, 1.0);
+                    xtx += x * x.transpose();
+                    xty[0] += x * t.yaw;
+                    xty[1] += x * t.pitch;
+                }
+                let ridge = AFFINE_RIDGE * n;
+                xtx[(0, 0)] += ridge;
+                xtx[(1, 1)] += ridge;
+                xty[0].x += ridge;
+                xty[1].y += ridge;
+                let inv = xtx.try_inverse().ok_or_else(|| {
+                    invalid_fixations("the fixations do not determine an affine correction")
+                })?;
+                for (row, rhs) in calib.matrix.iter_mut().zip(&xty) {
+                    let m = inv * rhs;
+                    *row = [m.x, m.y, m.z];
+                }
+            }
+        }
+        Ok(calib)
+    }
+
+    /// The corrected direction for a gaze estimate from `head` (left camera frame).
+    pub fn apply(&self, direction: &Vector3<f64>, head: &Point3<f64>) -> Vector3<f64> {
+        let rel = relative(direction, head);
+        let x = Vector3::new(rel.yaw, rel.pitch, 1.0);
+        let row = |r: [f64; 3]| Vector3::from(r).dot(&x);
+        absolute(YawPitch::new(row(self.matrix[0]), row(self.matrix[1])), head)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, CalibError> {
+        let parse = |message: String| CalibError::Parse {
+            path: path.to_owned(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|source| CalibError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let calib: Self = toml::from_str(&text).map_err(|e| parse(e.to_string()))?;
+        if calib.schema != USER_CALIB_SCHEMA {
+            return Err(parse(format!(
+                "schema {} (expected {USER_CALIB_SCHEMA})",
+                calib.schema
+            )));
+        }
+        if !calib.matrix.iter().flatten().all(|v| v.is_finite()) {
+            return Err(parse("matrix holds a non-finite value".into()));
+        }
+        Ok(calib)
+    }
+
+    /// Writes the TOML, creating the folder if needed.
+    pub fn save(&self, path: &Path) -> Result<(), CalibError> {
+        let text = toml::to_string(self).map_err(|e| CalibError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        let write_error = |path: &Path, source| CalibError::Write {
+            path: path.to_owned(),
+            source,
+        };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+        }
+        std::fs::write(path, text).map_err(|e| write_error(path, e))
+    }
+}
+
+fn invalid_fixations(reason: &str) -> CalibError {
+    CalibError::Invalid {
+        field: "fixations".into(),
+        reason: reason.into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn offset_fit_removes_a_constant_bias_and_round_trips_toml() {
+        let head = Point3::new(-100.0, -150.0, 900.0);
+        let fixations: Vec<Fixation> = [(0.1, -0.5), (0.3, -0.7), (-0.2, -0.6)]
+            .iter()
+            .map(|&(y, p)| Fixation {
+                head,
+                truth: YawPitch::new(y, p).to_vector().into_inner(),
+                estimate: YawPitch::new(y + 0.05, p - 0.03).to_vector().into_inner(),
+            })
+            .collect();
+        let calib = UserCalibration::fit("p01", &fixations, CorrectionKind::Offset).unwrap();
+        for f in &fixations {
+            let d = calib.apply(&f.estimate, &f.head);
+            assert!((d - f.truth).norm() < 1e-9);
+        }
+        let dir = std::env::temp_dir().join(format!("nico-user-calib-{}", std::process::id()));
+        let path = dir.join("p01.toml");
+        calib.save(&path).unwrap();
+        assert_eq!(UserCalibration::load(&path).unwrap(), calib);
+        std::fs::remove_dir_all(dir).ok();
+    }
+}
