@@ -10,7 +10,8 @@
 mod common;
 
 use nalgebra::{Point2, Vector3};
-use nico_gaze::calib::cli::{run, BoardArgs, CalibrateCommand, CalibrateError, Model};
+use nico_gaze::calib::cli::{run, BoardArgs, CalibrateCommand, Model};
+use nico_gaze::calib::CalibrateError;
 use nico_gaze::calib::{
     bearing_agreement, calibrate_stereo, BoardSpec, CalibOptions, Calibration, CameraKind,
     ChessboardDetector, CornerDetector, CornerSet, GrayImage, RigCalibration,

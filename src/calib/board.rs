@@ -142,7 +142,7 @@ pub(crate) fn check_corner_order(board: &BoardSpec, views: &[ViewCorners]) -> Re
         .iter()
         .map(|v| homography_rms(&object, &v.corners))
         .collect();
-    let median = super::mono::median(&rms);
+    let median = super::stats::median(&rms);
     for (view, &r) in rms.iter().enumerate() {
         // Infinite (no homography at all) counts as scrambled too.
         if r > SCRAMBLED_FLOOR_PX && (r.is_nan() || r > SCRAMBLED_FACTOR * median) {

@@ -8,7 +8,7 @@
 use super::corner_set::CornerSet;
 use super::images::{common_size, detect_all, expand, explain, Detection};
 use super::{
-    calibrate_stereo, check, fit_table_plane, BoardSpec, CalibError, CalibOptions, CalibSolveError,
+    calibrate_stereo, check, fit_table_plane, BoardSpec, CalibOptions, CalibSolveError, CalibrateError,
     Calibration, CameraKind, ChessboardDetector, RigCalibration, Summary, ViewCorners, MIN_VIEWS,
 };
 use crate::geometry::table::GridLayout;
@@ -18,47 +18,6 @@ use std::path::{Path, PathBuf};
 
 /// Stereo calibration needs this many usable pairs; fewer give poorly determined intrinsics.
 pub const MIN_STEREO_PAIRS: usize = 6;
-
-#[derive(Debug, thiserror::Error)]
-pub enum CalibrateError {
-    #[error("image pattern `{pattern}` {message}")]
-    Pattern { pattern: String, message: String },
-    #[error("cannot read image {path}: {message}")]
-    Image { path: PathBuf, message: String },
-    #[error("{left} left images but {right} right images: the lists pair up by sorted name, so every left image needs its right partner (and no extra files may match)")]
-    PairCount { left: usize, right: usize },
-    #[error("{eye} images differ in size: {first} is {}×{} but {other} is {}×{}; calibrate one camera mode at a time", first_size[0], first_size[1], other_size[0], other_size[1])]
-    ImageSizes {
-        eye: String,
-        first: PathBuf,
-        first_size: [u32; 2],
-        other: PathBuf,
-        other_size: [u32; 2],
-    },
-    #[error(
-        "the board was found in both eyes in only {found} of {total} pairs; need at least {needed}. {hint}"
-    )]
-    TooFewBoards {
-        found: usize,
-        total: usize,
-        needed: usize,
-        hint: String,
-    },
-    #[error("no board in {path}: {reason}")]
-    NoBoard { path: PathBuf, reason: String },
-    #[error("`--board {0}` is not COLSxROWS inner corners (e.g. 7x4 for a board of 8×5 squares)")]
-    BoardArg(String),
-    #[error("{file} has no table plane to copy; run `nico-gaze calibrate plane` on it first, or leave out --table-from")]
-    NoTableToCopy { file: PathBuf },
-    #[error("the fit fails its checks, so {path} was NOT written: {source}. Fix the input (see the warnings above), or pass --force to write it anyway")]
-    ChecksFailed { path: PathBuf, source: CalibSolveError },
-    #[error(transparent)]
-    Solve(#[from] CalibSolveError),
-    #[error(transparent)]
-    File(#[from] CalibError),
-    #[error("cannot write {path}: {message}")]
-    Write { path: PathBuf, message: String },
-}
 
 /// `COLSxROWS` inner corners.
 fn parse_corners(s: &str) -> Result<(u32, u32), CalibrateError> {

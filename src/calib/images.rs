@@ -1,8 +1,9 @@
 //! Image lists for the `calibrate` commands: glob patterns expanded in name order (left and right
 //! lists pair up by position), files decoded to grey, and one board detected per image.
 
-use super::cli::CalibrateError;
-use super::{BoardSpec, ChessboardDetector, CornerDetector, DetectError, GrayImage, ViewCorners};
+use super::{
+    BoardSpec, CalibrateError, ChessboardDetector, CornerDetector, DetectError, GrayImage, ViewCorners,
+};
 use crate::geometry::ImageSize;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;

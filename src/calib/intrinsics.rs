@@ -1,7 +1,7 @@
 //! The intrinsics of either camera model as one flat parameter list, which terms a solve holds
 //! fixed, and projection with the parameter Jacobian padded to one fixed width.
 
-use super::CalibOptions;
+use super::options::CalibOptions;
 use crate::geometry::{Camera, CameraModel};
 use nalgebra::{Matrix2x3, Point2, Point3, SMatrix};
 

@@ -5,44 +5,12 @@
 use super::board::{check_corner_order, check_views, BoardSpec, ViewCorners};
 use super::bundle::{Bundle, Observation};
 use super::intrinsics::{self, CameraKind};
-use super::{lm, mei_init, report, zhang, CalibSolveError};
+use super::options::CalibOptions;
+use super::quality::{self, DroppedView, ParamEstimate};
+use super::stats::median;
+use super::{lm, mei_init, zhang, CalibSolveError};
 use crate::geometry::{ippe, pnp, Camera, Pose};
 use nalgebra::{Point2, Point3, Vector3};
-
-/// Which terms a solve holds fixed, and the bounds its result must meet.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CalibOptions {
-    /// Mei: keep the skew at zero (OpenCV's `CALIB_FIX_SKEW`; real sensors have none).
-    pub fix_skew: bool,
-    /// Pinhole: keep k3 at zero (`CALIB_FIX_K3`; it overfits narrow lenses).
-    pub fix_k3: bool,
-    /// Keep p1, p2 at zero.
-    pub fix_tangential: bool,
-    /// Mei: hold ξ at this value (ξ trades off against γ and k1/k2 on narrow boards).
-    pub fix_xi: Option<f64>,
-    /// A view is dropped when its RMS exceeds this factor times the median view RMS…
-    pub outlier_factor: f64,
-    /// …and this absolute floor (px), so a clean set does not lose its slightly worse views.
-    pub outlier_floor_px: f64,
-    /// Results with a larger overall RMS (px) fail `validate`.
-    pub max_rms_px: f64,
-    pub max_iterations: usize,
-}
-
-impl Default for CalibOptions {
-    fn default() -> Self {
-        Self {
-            fix_skew: true,
-            fix_k3: true,
-            fix_tangential: false,
-            fix_xi: None,
-            outlier_factor: 3.0,
-            outlier_floor_px: 0.5,
-            max_rms_px: 1.0,
-            max_iterations: 200,
-        }
-    }
-}
 
 /// One kept view after the solve.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,23 +19,6 @@ pub struct ViewFit {
     pub index: usize,
     pub camera_from_board: Pose,
     pub rms_px: f64,
-}
-
-/// A view left out of the final solve, and why.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DroppedView {
-    pub index: usize,
-    pub rms_px: f64,
-    pub median_rms_px: f64,
-}
-
-/// One intrinsic with its standard deviation (`None` when held fixed or undetermined).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ParamEstimate {
-    pub name: &'static str,
-    pub value: f64,
-    pub std_dev: Option<f64>,
-    pub fixed: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -86,8 +37,8 @@ pub struct MonoCalibration {
 impl MonoCalibration {
     /// Passes when every value is finite and the RMS is within `max_rms_px`.
     pub fn validate(&self, max_rms_px: f64) -> Result<(), CalibSolveError> {
-        report::check_camera(&self.camera, "camera")?;
-        report::check_rms("overall", self.rms_px, max_rms_px)
+        quality::check_camera(&self.camera, "camera")?;
+        quality::check_rms("overall", self.rms_px, max_rms_px)
     }
 }
 
@@ -156,18 +107,6 @@ pub(crate) fn check_board_tilts(poses: &[Pose]) -> Result<(), CalibSolveError> {
 
 /// Board normals must differ by at least this much somewhere in the set.
 const MIN_TILT_SPREAD_DEG: f64 = 5.0;
-
-/// Median of a non-empty list.
-pub(crate) fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
 
 /// Indices (into `rms`) of outlier views under the options' rule.
 pub(crate) fn outliers(rms: &[f64], options: &CalibOptions) -> (Vec<usize>, f64) {
@@ -274,8 +213,8 @@ pub fn calibrate_camera(
         if !rms_px.is_finite() {
             return Err(CalibSolveError::Diverged);
         }
-        let mut warnings = report::dropped_warnings(&dropped);
-        warnings.extend(report::uncertainty_warnings(&solved.cameras[0], &params));
+        let mut warnings = quality::dropped_warnings(&dropped);
+        warnings.extend(quality::uncertainty_warnings(&solved.cameras[0], &params));
         return Ok(MonoCalibration {
             camera: solved.cameras[0].clone(),
             rms_px,

@@ -5,7 +5,7 @@
 
 use super::board::{check_views, BoardSpec, ViewCorners};
 use super::bundle::{Bundle, Observation};
-use super::{lm, report, CalibSolveError};
+use super::{lm, quality, CalibSolveError};
 use crate::geometry::{
     stereo::StereoRig,
     table::{GridLayout, TablePlane},
@@ -28,9 +28,9 @@ pub struct TablePlaneFit {
 
 impl TablePlaneFit {
     pub fn validate(&self, max_rms_px: f64) -> Result<(), CalibSolveError> {
-        report::check_rms("table plane (left)", self.rms_left_px, max_rms_px)?;
+        quality::check_rms("table plane (left)", self.rms_left_px, max_rms_px)?;
         if let Some(r) = self.rms_right_px {
-            report::check_rms("table plane (right)", r, max_rms_px)?;
+            quality::check_rms("table plane (right)", r, max_rms_px)?;
         }
         let p = &self.table.camera_from_table;
         if !(p

@@ -5,8 +5,11 @@
 use super::board::{check_views, BoardSpec, ViewCorners};
 use super::bundle::{Bundle, Observation};
 use super::intrinsics::{self, CameraKind};
-use super::mono::{self, calibrate_camera, CalibOptions, DroppedView, ParamEstimate, MIN_VIEWS};
-use super::{lm, report, CalibSolveError, Calibration};
+use super::mono::{self, calibrate_camera, MIN_VIEWS};
+use super::options::CalibOptions;
+use super::quality::{self, DroppedView, ParamEstimate};
+use super::stats::median;
+use super::{lm, CalibSolveError, Calibration};
 use crate::geometry::{
     stereo::StereoRig,
     table::{GridLayout, TablePlane},
@@ -62,10 +65,10 @@ impl StereoCalibration {
 
     /// Passes when both cameras are finite and plausible and both RMS are within `max_rms_px`.
     pub fn validate(&self, max_rms_px: f64) -> Result<(), CalibSolveError> {
-        report::check_camera(&self.left, "left camera")?;
-        report::check_camera(&self.right, "right camera")?;
-        report::check_rms("left", self.rms_left_px, max_rms_px)?;
-        report::check_rms("right", self.rms_right_px, max_rms_px)?;
+        quality::check_camera(&self.left, "left camera")?;
+        quality::check_camera(&self.right, "right camera")?;
+        quality::check_rms("left", self.rms_left_px, max_rms_px)?;
+        quality::check_rms("right", self.rms_right_px, max_rms_px)?;
         let t = self.right_from_left.translation.vector;
         if !(t.iter().all(|v| v.is_finite())
             && self.right_from_left.rotation.coords.iter().all(|v| v.is_finite()))
@@ -110,8 +113,7 @@ pub(crate) fn robust_mean_pose(poses: &[Pose]) -> Pose {
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map_or(UnitQuaternion::identity(), |(_, r)| r);
-    let component =
-        |k: usize| mono::median(&poses.iter().map(|p| p.translation.vector[k]).collect::<Vec<_>>());
+    let component = |k: usize| median(&poses.iter().map(|p| p.translation.vector[k]).collect::<Vec<_>>());
     Pose::from_parts(
         Translation3::from(Vector3::new(component(0), component(1), component(2))),
         rotation,
@@ -240,13 +242,13 @@ pub fn calibrate_stereo(
         if !(rms_left_px.is_finite() && rms_right_px.is_finite()) {
             return Err(CalibSolveError::Diverged);
         }
-        let mut warnings = report::dropped_warnings(&dropped);
+        let mut warnings = quality::dropped_warnings(&dropped);
         for (side, camera, params) in [
             ("left", &solved.cameras[0], &left_params),
             ("right", &solved.cameras[1], &right_params),
         ] {
             warnings.extend(
-                report::uncertainty_warnings(camera, params)
+                quality::uncertainty_warnings(camera, params)
                     .into_iter()
                     .map(|w| format!("{side}: {w}")),
             );
