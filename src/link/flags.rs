@@ -43,6 +43,15 @@ macro_rules! wire_flags {
             pub const fn is_empty(self) -> bool {
                 self.0 == 0
             }
+
+            /// Sets `flag` when `on`, clears it otherwise.
+            pub fn set(&mut self, flag: $name, on: bool) {
+                if on {
+                    self.0 |= flag.0;
+                } else {
+                    self.0 &= !flag.0;
+                }
+            }
         }
 
         impl core::ops::BitOr for $name {

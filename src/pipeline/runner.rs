@@ -103,17 +103,11 @@ fn age_at_receipt(timestamp_us: u64, received_us: u64) -> u64 {
 
 fn gaze_message(out: &FrameOutcome, seq: u32) -> Message {
     let mut flags = GazeFlags::empty();
-    for (on, flag) in [
-        (out.fixation, GazeFlags::FIXATION),
-        (out.looking_at_robot, GazeFlags::LOOKING_AT_ROBOT),
-        (out.off_table, GazeFlags::OFF_TABLE),
-        (!out.face, GazeFlags::NO_FACE),
-        (out.invalid_geometry, GazeFlags::INVALID_GEOMETRY),
-    ] {
-        if on {
-            flags = flags | flag;
-        }
-    }
+    flags.set(GazeFlags::FIXATION, out.fixation);
+    flags.set(GazeFlags::LOOKING_AT_ROBOT, out.looking_at_robot);
+    flags.set(GazeFlags::OFF_TABLE, out.off_table);
+    flags.set(GazeFlags::NO_FACE, !out.face);
+    flags.set(GazeFlags::INVALID_GEOMETRY, out.invalid_geometry);
     Message::Gaze(GazeRepr {
         seq,
         timestamp_us: out.timestamp_us,
@@ -122,6 +116,95 @@ fn gaze_message(out: &FrameOutcome, seq: u32) -> Message {
         confidence: confidence_to_wire(out.confidence as f32),
         flags,
     })
+}
+
+/// The status heartbeat: the device health the loop has seen, and when the next status is due.
+/// Time is passed in (as smoltcp's `poll(timestamp)`), so the schedule is testable and the
+/// clock is read once per iteration.
+struct Heartbeat {
+    every_us: u64,
+    last_us: u64,
+    seq: u32,
+    camera_ok: bool,
+    reconnecting: bool,
+    serial_ok: bool,
+}
+
+impl Heartbeat {
+    fn new(every: Duration, now_us: u64) -> Self {
+        Self {
+            every_us: every.as_micros() as u64,
+            last_us: now_us,
+            seq: 0,
+            camera_ok: true,
+            reconnecting: false,
+            serial_ok: true,
+        }
+    }
+
+    fn on_pair(&mut self) {
+        self.camera_ok = true;
+        self.reconnecting = false;
+    }
+
+    fn on_capture_error(&mut self, recovery: Recovery) {
+        if recovery == Recovery::Reconnect {
+            self.camera_ok = false;
+            self.reconnecting = true;
+        }
+    }
+
+    fn on_send(&mut self, ok: bool) {
+        self.serial_ok = ok;
+    }
+
+    fn health(&self) -> HealthFlags {
+        let mut health = HealthFlags::MODEL_OK | HealthFlags::CALIBRATION_OK;
+        health.set(HealthFlags::CAMERA_OK, self.camera_ok);
+        health.set(HealthFlags::CAMERA_RECONNECTING, self.reconnecting);
+        health.set(HealthFlags::SERIAL_OK, self.serial_ok);
+        health
+    }
+
+    /// When a status is due at `now_us`: sends it to `sink` and logs the status line.
+    fn poll(&mut self, now_us: u64, stats: &mut RunStats, sink: &mut (dyn CellSink + Send)) {
+        if now_us.saturating_sub(self.last_us) < self.every_us {
+            return;
+        }
+        self.last_us = now_us;
+        stats.finished_us = now_us;
+        let status = Message::Status(StatusRepr {
+            seq: self.seq,
+            timestamp_us: now_us,
+            fps_x100: (stats.fps() * 100.0).round().min(u16::MAX as f64) as u16,
+            latency_p99_us: stats.end_to_end.quantile(0.99),
+            drops: (stats.stale + stats.capture_skipped).min(u32::MAX as u64) as u32,
+            health: self.health(),
+        });
+        self.seq = self.seq.wrapping_add(1);
+        if sink.send(&status).is_err() {
+            stats.sink_errors += 1;
+        }
+        tracing::info!(target: "nico_gaze::status", "{}", stats.line());
+    }
+}
+
+/// Counts a processed frame's outcome and the stage times it spent.
+fn count_outcome(stats: &mut RunStats, outcome: &FrameOutcome) {
+    stats.frames += 1;
+    stats.detections += u64::from(outcome.detected);
+    stats.no_face += u64::from(!outcome.face);
+    stats.cells += u64::from(outcome.cell.is_some());
+    for (window, v) in [
+        (&mut stats.detect, outcome.times.detect_us),
+        (&mut stats.landmarks, outcome.times.landmarks_us),
+        (&mut stats.gaze, outcome.times.gaze_us),
+        (&mut stats.geometry, outcome.times.geometry_us),
+    ] {
+        if v > 0 {
+            window.push(v);
+        }
+    }
 }
 
 /// Runs until `stop` is set, the source ends, or `options.max_frames` frames were processed.
@@ -151,31 +234,16 @@ fn run_on_workers(
         ..RunStats::default()
     };
     let max_age_us = pipeline.config().max_age_ms * 1000;
-    let (mut gaze_seq, mut status_seq) = (0u32, 0u32);
-    let mut last_status = stats.started_us;
-    let (mut camera_ok, mut reconnecting, mut serial_ok) = (true, false, true);
+    let mut gaze_seq = 0u32;
+    let mut heartbeat = Heartbeat::new(options.status_every, stats.started_us);
     while !stop.load(Ordering::Relaxed) && options.max_frames.is_none_or(|m| stats.frames < m) {
         match source.next_pair(&mut frame) {
             Ok(()) => {
-                camera_ok = true;
-                reconnecting = false;
+                heartbeat.on_pair();
                 let received = monotonic_us();
                 let age = age_at_receipt(frame.timestamp_us, received);
                 let outcome = pipeline.process(&frame.left, &frame.right, frame.timestamp_us)?;
-                stats.frames += 1;
-                stats.detections += u64::from(outcome.detected);
-                stats.no_face += u64::from(!outcome.face);
-                stats.cells += u64::from(outcome.cell.is_some());
-                for (window, v) in [
-                    (&mut stats.detect, outcome.times.detect_us),
-                    (&mut stats.landmarks, outcome.times.landmarks_us),
-                    (&mut stats.gaze, outcome.times.gaze_us),
-                    (&mut stats.geometry, outcome.times.geometry_us),
-                ] {
-                    if v > 0 {
-                        window.push(v);
-                    }
-                }
+                count_outcome(&mut stats, &outcome);
                 let latency = age + monotonic_us().saturating_sub(received);
                 if latency > max_age_us {
                     stats.stale += 1;
@@ -183,66 +251,41 @@ fn run_on_workers(
                 } else {
                     let message = gaze_message(&outcome, gaze_seq);
                     gaze_seq = gaze_seq.wrapping_add(1);
-                    match sink.send(&message) {
+                    let sent = sink.send(&message);
+                    heartbeat.on_send(sent.is_ok());
+                    match sent {
                         Ok(()) => {
-                            serial_ok = true;
                             stats.sent += 1;
                             stats.end_to_end.push(
                                 (age + monotonic_us().saturating_sub(received)).min(u32::MAX as u64) as u32,
                             );
                         }
                         Err(e) => {
-                            serial_ok = false;
                             stats.sink_errors += 1;
                             tracing::debug!(error = %e, "sink refused a message; nothing is queued");
                         }
                     }
                 }
             }
-            Err(e) => match e.recovery() {
-                Recovery::Skip => {
-                    stats.capture_skipped += 1;
-                    tracing::debug!(error = %e, "frame skipped");
-                }
-                Recovery::Reconnect => {
-                    stats.capture_reconnects += 1;
-                    camera_ok = false;
-                    reconnecting = true;
-                    pipeline.reset();
-                    tracing::warn!(error = %e, "camera lost; reopening with backoff");
-                }
-                Recovery::End => break,
-                Recovery::Fatal => return Err(RunError::Source(e)),
-            },
-        }
-        let now = monotonic_us();
-        if now.saturating_sub(last_status) >= options.status_every.as_micros() as u64 {
-            last_status = now;
-            stats.finished_us = now;
-            let mut health = HealthFlags::MODEL_OK | HealthFlags::CALIBRATION_OK;
-            for (on, flag) in [
-                (camera_ok, HealthFlags::CAMERA_OK),
-                (reconnecting, HealthFlags::CAMERA_RECONNECTING),
-                (serial_ok, HealthFlags::SERIAL_OK),
-            ] {
-                if on {
-                    health = health | flag;
+            Err(e) => {
+                let recovery = e.recovery();
+                heartbeat.on_capture_error(recovery);
+                match recovery {
+                    Recovery::Skip => {
+                        stats.capture_skipped += 1;
+                        tracing::debug!(error = %e, "frame skipped");
+                    }
+                    Recovery::Reconnect => {
+                        stats.capture_reconnects += 1;
+                        pipeline.reset();
+                        tracing::warn!(error = %e, "camera lost; reopening with backoff");
+                    }
+                    Recovery::End => break,
+                    Recovery::Fatal => return Err(RunError::Source(e)),
                 }
             }
-            let status = Message::Status(StatusRepr {
-                seq: status_seq,
-                timestamp_us: now,
-                fps_x100: (stats.fps() * 100.0).round().min(u16::MAX as f64) as u16,
-                latency_p99_us: stats.end_to_end.quantile(0.99),
-                drops: (stats.stale + stats.capture_skipped).min(u32::MAX as u64) as u32,
-                health,
-            });
-            status_seq = status_seq.wrapping_add(1);
-            if sink.send(&status).is_err() {
-                stats.sink_errors += 1;
-            }
-            tracing::info!(target: "nico_gaze::status", "{}", stats.line());
         }
+        heartbeat.poll(monotonic_us(), &mut stats, sink);
     }
     stats.finished_us = monotonic_us();
     Ok(stats)

@@ -11,7 +11,7 @@ use super::{
     temporal::{confidence, Evidence, FixationDetector, OneEuro2, Smoother, SmootherKind, WindowedMedian2},
 };
 use crate::calib::Calibration;
-use crate::geometry::table::Ray;
+use crate::geometry::{pnp::PoseFit, stereo::Triangulation, table::Ray, GeometryError};
 use crate::image::RgbImage;
 use crate::infer::InferError;
 use crate::vision::{gaze::GazeEstimator, head_pose, head_pose::FaceModel, Face};
@@ -318,83 +318,121 @@ impl GazePipeline {
 
     fn estimate(&mut self, left: &RgbImage, out: &mut FrameOutcome) -> Result<(), InferError> {
         let _span = tracing::debug_span!("gaze_and_geometry").entered();
-        let rig = &self.calib.rig;
         let start = Instant::now();
-        let (ll, lr) = (&self.views[0].landmarks, &self.views[1].landmarks);
-        // The paper's head point: the eye midpoint, triangulated.
-        let head = rig
-            .triangulate_pixels(&ll.eye_midpoint(), &lr.eye_midpoint())
-            .ok()
-            .filter(|t| t.rms_error_px() <= self.config.max_triangulation_px);
-        let Some(head) = head else {
-            out.invalid_geometry = true;
-            self.smoother.reset();
+        let Some(head) = self.head_point(out) else {
             return Ok(());
         };
-        out.head = Some(head.point);
-        let pose = head_pose::estimate(&rig.left, &self.face_model, ll, self.last_head_pose.as_ref());
+        let pose = self.fit_head_pose();
         out.times.geometry_us = micros(start);
-        let Ok(pose) = pose else {
-            out.invalid_geometry = true;
-            self.last_head_pose = None;
-            return Ok(());
-        };
-        self.last_head_pose = Some(pose.camera_from_object);
-        let start = Instant::now();
-        let (gaze, face_model) = (&mut self.gaze, &self.face_model);
-        let gaze = multithread_tract_scope(self.gaze_executor.clone(), || {
-            gaze.estimate(left, &rig.left, face_model, &pose.camera_from_object)
-        })?;
-        out.times.gaze_us = micros(start);
-        let Some(gaze) = gaze else {
-            out.invalid_geometry = true;
+        let Some(direction) = self.gaze_direction(left, pose, out)? else {
             return Ok(());
         };
         let start = Instant::now();
         let direction = match &self.user_calibration {
-            Some(user) => user.apply(&gaze.direction.into_inner(), &head.point),
-            None => gaze.direction.into_inner(),
+            Some(user) => user.apply(&direction, &head.point),
+            None => direction,
         };
         out.direction = Some(direction);
         out.looking_at_robot = passes_near(
             &head.point,
             &direction,
-            &rig.right_centre(),
+            &self.calib.rig.right_centre(),
             self.config.robot_radius_mm,
         );
-        match self.calib.table.intersect(&Ray {
-            origin: head.point,
-            direction,
-        }) {
-            Ok(hit) => {
-                out.raw_hit = Some(hit.table);
-                let (smoothed, speed) = self.smoother.filter(hit.table, out.timestamp_us);
-                out.hit = Some(smoothed);
-                let square = self.calib.grid.cell_at(&smoothed);
-                out.cell = square.and_then(|s| s.number);
-                out.off_table = square.is_none();
-                let half = self.calib.grid.square_mm / 2.0;
-                let edge_margin = self.calib.grid.distance_to_cell_edge(&smoothed).unwrap_or(0.0) / half;
-                let presence = self
-                    .views
-                    .iter()
-                    .map(|v| v.landmarks.presence as f64)
-                    .fold(1.0, f64::min);
-                out.confidence = confidence(&Evidence {
-                    presence,
-                    triangulation_px: head.rms_error_px(),
-                    edge_margin,
-                    speed_mm_s: speed,
-                });
-            }
-            Err(_) => {
-                out.off_table = true;
-                self.smoother.reset();
-            }
-        }
+        self.table_hit(&head, direction, out);
         out.fixation = self.fixation.update(out.cell, out.timestamp_us);
         out.times.geometry_us += micros(start);
         Ok(())
+    }
+
+    /// The paper's head point: the eye midpoint, triangulated; `None` (invalid geometry) when
+    /// the two eyes' midpoints do not agree within the configured reprojection bound.
+    fn head_point(&mut self, out: &mut FrameOutcome) -> Option<Triangulation> {
+        let (ll, lr) = (&self.views[0].landmarks, &self.views[1].landmarks);
+        let head = self
+            .calib
+            .rig
+            .triangulate_pixels(&ll.eye_midpoint(), &lr.eye_midpoint())
+            .ok()
+            .filter(|t| t.rms_error_px() <= self.config.max_triangulation_px);
+        match &head {
+            Some(head) => out.head = Some(head.point),
+            None => {
+                out.invalid_geometry = true;
+                self.smoother.reset();
+            }
+        }
+        head
+    }
+
+    /// Head pose from the left eye's landmarks, started from the last frame's pose.
+    fn fit_head_pose(&self) -> Result<PoseFit, GeometryError> {
+        let landmarks = &self.views[0].landmarks;
+        head_pose::estimate(
+            &self.calib.rig.left,
+            &self.face_model,
+            landmarks,
+            self.last_head_pose.as_ref(),
+        )
+    }
+
+    /// The gaze network's direction (left camera frame) for a head pose; `None` (invalid
+    /// geometry) without a pose or when the face's crop cannot be normalised.
+    fn gaze_direction(
+        &mut self,
+        left: &RgbImage,
+        pose: Result<PoseFit, GeometryError>,
+        out: &mut FrameOutcome,
+    ) -> Result<Option<Vector3<f64>>, InferError> {
+        let Ok(pose) = pose else {
+            out.invalid_geometry = true;
+            self.last_head_pose = None;
+            return Ok(None);
+        };
+        self.last_head_pose = Some(pose.camera_from_object);
+        let start = Instant::now();
+        let (gaze, face_model, camera) = (&mut self.gaze, &self.face_model, &self.calib.rig.left);
+        let gaze = multithread_tract_scope(self.gaze_executor.clone(), || {
+            gaze.estimate(left, camera, face_model, &pose.camera_from_object)
+        })?;
+        out.times.gaze_us = micros(start);
+        if gaze.is_none() {
+            out.invalid_geometry = true;
+        }
+        Ok(gaze.map(|g| g.direction.into_inner()))
+    }
+
+    /// The gaze ray from `head` cut with the table: the smoothed hit, its cell and the
+    /// confidence; off the table (smoother reset) when the ray misses the plane.
+    fn table_hit(&mut self, head: &Triangulation, direction: Vector3<f64>, out: &mut FrameOutcome) {
+        let ray = Ray {
+            origin: head.point,
+            direction,
+        };
+        let Ok(hit) = self.calib.table.intersect(&ray) else {
+            out.off_table = true;
+            self.smoother.reset();
+            return;
+        };
+        out.raw_hit = Some(hit.table);
+        let (smoothed, speed) = self.smoother.filter(hit.table, out.timestamp_us);
+        out.hit = Some(smoothed);
+        let grid = &self.calib.grid;
+        let square = grid.cell_at(&smoothed);
+        out.cell = square.and_then(|s| s.number);
+        out.off_table = square.is_none();
+        let edge_margin = grid.distance_to_cell_edge(&smoothed).unwrap_or(0.0) / (grid.square_mm / 2.0);
+        let presence = self
+            .views
+            .iter()
+            .map(|v| v.landmarks.presence as f64)
+            .fold(1.0, f64::min);
+        out.confidence = confidence(&Evidence {
+            presence,
+            triangulation_px: head.rms_error_px(),
+            edge_margin,
+            speed_mm_s: speed,
+        });
     }
 }
 
