@@ -55,25 +55,39 @@ struct GazeNormalisation {
     flip_right_eye: bool,
 }
 
+/// The network's kind, each with the configuration its estimate reads, so a frame borrows it
+/// next to the network instead of copying it.
 enum Kind {
-    /// ETH-XGaze: one normalised face.
-    Face(NormalisedCamera),
-    /// MPIIGaze: each eye normalised, the right (image-left) eye flipped; results averaged.
-    Eyes(NormalisedCamera),
-    /// L2CS-Net / MobileGaze: the face box stretched to the input's [width, height], two binned heads.
-    Binned {
-        options: BinnedOptions,
-        size: [usize; 2],
-    },
+    Face(FaceGaze),
+    Eyes(Box<EyesGaze>),
+    Binned(BinnedGaze),
+}
+
+/// ETH-XGaze: one normalised face.
+struct FaceGaze {
+    camera: NormalisedCamera,
+    convention: GazeConvention,
+}
+
+/// MPIIGaze: each eye normalised, the right (image-left) eye flipped; results averaged.
+struct EyesGaze {
+    camera: NormalisedCamera,
+    convention: GazeConvention,
+    flip_right_eye: bool,
+    /// One eye's equalised grey crop, reused every frame.
+    eye: [u8; MAX_EYE_PIXELS],
+}
+
+/// L2CS-Net / MobileGaze: the face box stretched to the input's [width, height], two binned heads.
+struct BinnedGaze {
+    options: BinnedOptions,
+    size: [usize; 2],
 }
 
 pub struct GazeEstimator {
     net: Network,
     kind: Kind,
-    convention: GazeConvention,
     norm: PixelNormalisation,
-    flip_right_eye: bool,
-    eye: [u8; MAX_EYE_PIXELS],
 }
 
 impl GazeEstimator {
@@ -90,15 +104,12 @@ impl GazeEstimator {
                 return Err(spec.error(format!("input {:?} is not [1, 3, H, W]", spec.input.shape)));
             };
             return Ok(Self {
-                convention: options.convention,
-                flip_right_eye: false,
-                kind: Kind::Binned {
+                kind: Kind::Binned(BinnedGaze {
                     options,
                     size: [w, h],
-                },
+                }),
                 net,
                 norm,
-                eye: [0; MAX_EYE_PIXELS],
             });
         }
         let decoder: GazeDecoder = spec.decoder_as()?;
@@ -110,26 +121,25 @@ impl GazeEstimator {
         }
         let normalisation: GazeNormalisation = spec.normalisation_as()?;
         let kind = match normalisation.method.as_str() {
-            "eth_xgaze_face" => Kind::Face(normalisation.camera),
-            "mpiigaze_eye" => Kind::Eyes(normalisation.camera),
+            "eth_xgaze_face" => Kind::Face(FaceGaze {
+                camera: normalisation.camera,
+                convention: decoder.convention,
+            }),
+            "mpiigaze_eye" => {
+                let [w, h] = normalisation.camera.image_size;
+                if w * h > MAX_EYE_PIXELS {
+                    return Err(spec.error(format!("eye crop {w}×{h} exceeds {MAX_EYE_PIXELS} pixels")));
+                }
+                Kind::Eyes(Box::new(EyesGaze {
+                    camera: normalisation.camera,
+                    convention: decoder.convention,
+                    flip_right_eye: normalisation.flip_right_eye,
+                    eye: [0; MAX_EYE_PIXELS],
+                }))
+            }
             other => return Err(spec.error(format!("unknown normalisation method `{other}`"))),
         };
-        if let Kind::Eyes(NormalisedCamera {
-            image_size: [w, h], ..
-        }) = kind
-        {
-            if w * h > MAX_EYE_PIXELS {
-                return Err(spec.error(format!("eye crop {w}×{h} exceeds {MAX_EYE_PIXELS} pixels")));
-            }
-        }
-        Ok(Self {
-            convention: decoder.convention,
-            flip_right_eye: normalisation.flip_right_eye,
-            net,
-            kind,
-            norm,
-            eye: [0; MAX_EYE_PIXELS],
-        })
+        Ok(Self { net, kind, norm })
     }
 
     pub fn name(&self) -> &str {
@@ -152,21 +162,21 @@ impl GazeEstimator {
         model: &FaceModel,
         head: &Pose,
     ) -> Result<Option<Gaze>, InferError> {
-        match &self.kind {
-            Kind::Face(normalised) => {
-                let normalised = normalised.clone();
-                self.estimate_face(image, camera, &normalised, model, head)
-            }
-            Kind::Eyes(normalised) => {
-                let normalised = normalised.clone();
-                self.estimate_eyes(image, camera, &normalised, model, head)
-            }
-            Kind::Binned { .. } => {
+        let frame = Frame {
+            image,
+            camera,
+            model,
+            head,
+        };
+        match &mut self.kind {
+            Kind::Face(face) => face.estimate(&mut self.net, &self.norm, &frame),
+            Kind::Eyes(eyes) => eyes.estimate(&mut self.net, &self.norm, &frame),
+            Kind::Binned(binned) => {
                 let Some(bbox) = projected_box(camera, model, head) else {
                     return Ok(None);
                 };
                 let centre = model.centre_in_camera(head, &FACE_CENTRE_LANDMARKS);
-                self.estimate_in_box(image, &bbox, &centre)
+                binned.estimate(&mut self.net, &self.norm, image, &bbox, &centre)
             }
         }
     }
@@ -179,115 +189,90 @@ impl GazeEstimator {
         bbox: &BoundingBox,
         head: &Point3<f64>,
     ) -> Result<Option<Gaze>, InferError> {
-        let Kind::Binned {
-            options,
-            size: [w, h],
-        } = &self.kind
-        else {
-            return Ok(None);
-        };
-        let finite = [bbox.x_min, bbox.y_min, bbox.width, bbox.height]
-            .iter()
-            .all(|v| v.is_finite());
-        if !finite || bbox.area() <= 0.0 {
-            return Ok(None);
+        match &self.kind {
+            Kind::Binned(binned) => binned.estimate(&mut self.net, &self.norm, image, bbox, head),
+            Kind::Face(_) | Kind::Eyes(_) => Ok(None),
         }
-        let roi = binned::face_roi(bbox);
-        let supersample = ((roi.width.max(roi.height) / *w.max(h) as f64).ceil() as u32).clamp(1, 4);
-        fill_from_roi(
-            image,
-            &roi,
-            *w,
-            *h,
-            supersample,
-            &self.norm,
-            self.net.input_mut(0),
-        );
-        self.net.run()?;
-        let Some(angles) = options.decode(self.net.output(0), self.net.output(1)) else {
-            return Ok(None);
-        };
-        let context = GazeContext {
-            head: *head,
-            normalising_rotation: Rotation3::identity(),
-        };
-        Ok(Some(Gaze {
-            direction: self.convention.to_camera_direction(angles, &context),
-            origin: *head,
-            coverage: binned::coverage(bbox, image),
-        }))
     }
+}
 
-    fn estimate_face(
-        &mut self,
-        image: &RgbImage,
-        camera: &Camera,
-        normalised: &NormalisedCamera,
-        model: &FaceModel,
-        head: &Pose,
+/// What a normalising estimate reads from one frame.
+struct Frame<'a> {
+    image: &'a RgbImage,
+    camera: &'a Camera,
+    model: &'a FaceModel,
+    head: &'a Pose,
+}
+
+impl FaceGaze {
+    fn estimate(
+        &self,
+        net: &mut Network,
+        norm: &PixelNormalisation,
+        frame: &Frame,
     ) -> Result<Option<Gaze>, InferError> {
-        let centre = model.centre_in_camera(head, &FACE_CENTRE_LANDMARKS);
-        let Some(n) = Normalisation::new(&centre, head) else {
+        let centre = frame.model.centre_in_camera(frame.head, &FACE_CENTRE_LANDMARKS);
+        let Some(n) = Normalisation::new(&centre, frame.head) else {
             return Ok(None);
         };
         let coverage = n.warp(
-            image,
-            camera,
-            normalised,
-            &self.norm,
+            frame.image,
+            frame.camera,
+            &self.camera,
+            norm,
             false,
-            self.net.input_mut(0),
+            net.input_mut(0),
         );
-        self.net.run()?;
-        let out = self.net.output(0);
-        let direction = self.to_camera(out[0] as f64, out[1] as f64, &n);
+        net.run()?;
+        let out = net.output(0);
+        let direction = to_camera(self.convention, out[0] as f64, out[1] as f64, &n);
         Ok(Some(Gaze {
             direction,
             origin: centre,
             coverage,
         }))
     }
+}
 
-    fn estimate_eyes(
+impl EyesGaze {
+    fn estimate(
         &mut self,
-        image: &RgbImage,
-        camera: &Camera,
-        normalised: &NormalisedCamera,
-        model: &FaceModel,
-        head: &Pose,
+        net: &mut Network,
+        norm: &PixelNormalisation,
+        frame: &Frame,
     ) -> Result<Option<Gaze>, InferError> {
+        let (image, camera, head) = (frame.image, frame.camera, frame.head);
         let mut sum = nalgebra::Vector3::zeros();
         let mut origin = nalgebra::Vector3::zeros();
         let mut coverage: f64 = 1.0;
         for (corners, flip) in [(LEFT_IMAGE_EYE, self.flip_right_eye), (RIGHT_IMAGE_EYE, false)] {
-            let centre = model.centre_in_camera(head, &corners);
+            let centre = frame.model.centre_in_camera(head, &corners);
             let Some(n) = Normalisation::new(&centre, head) else {
                 return Ok(None);
             };
-            let [w, h] = normalised.image_size;
+            let [w, h] = self.camera.image_size;
             let grey = PixelNormalisation {
                 mean: [0.0; 3],
                 std: [1.0; 3],
                 grey: true,
             };
             let mut plane = [0.0f32; MAX_EYE_PIXELS];
-            coverage = coverage.min(n.warp(image, camera, normalised, &grey, flip, &mut plane[..w * h]));
+            coverage = coverage.min(n.warp(image, camera, &self.camera, &grey, flip, &mut plane[..w * h]));
             for (byte, v) in self.eye.iter_mut().zip(&plane[..w * h]) {
                 *byte = v.round().clamp(0.0, 255.0) as u8;
             }
             equalize_histogram(&mut self.eye[..w * h]);
-            let (mean, std) = (self.norm.mean[0], self.norm.std[0]);
-            for (dst, &b) in self.net.input_mut(0).iter_mut().zip(&self.eye[..w * h]) {
+            let (mean, std) = (norm.mean[0], norm.std[0]);
+            for (dst, &b) in net.input_mut(0).iter_mut().zip(&self.eye[..w * h]) {
                 *dst = (b as f32 - mean) / std;
             }
             let (pitch, yaw) = normalised_head_pose(&n.rotation, head);
             let sign = if flip { -1.0 } else { 1.0 };
-            self.net
-                .input_mut(1)
+            net.input_mut(1)
                 .copy_from_slice(&[pitch as f32, (sign * yaw) as f32]);
-            self.net.run()?;
-            let out = self.net.output(0);
-            let direction = self.to_camera(out[0] as f64, sign * out[1] as f64, &n);
+            net.run()?;
+            let out = net.output(0);
+            let direction = to_camera(self.convention, out[0] as f64, sign * out[1] as f64, &n);
             sum += direction.into_inner();
             origin += centre.coords;
         }
@@ -297,15 +282,50 @@ impl GazeEstimator {
             coverage,
         }))
     }
+}
 
-    fn to_camera(&self, pitch: f64, yaw: f64, n: &Normalisation) -> UnitVector3<f64> {
-        let context = GazeContext {
-            head: n.centre,
-            normalising_rotation: n.rotation,
+impl BinnedGaze {
+    fn estimate(
+        &self,
+        net: &mut Network,
+        norm: &PixelNormalisation,
+        image: &RgbImage,
+        bbox: &BoundingBox,
+        head: &Point3<f64>,
+    ) -> Result<Option<Gaze>, InferError> {
+        let [w, h] = self.size;
+        let finite = [bbox.x_min, bbox.y_min, bbox.width, bbox.height]
+            .iter()
+            .all(|v| v.is_finite());
+        if !finite || bbox.area() <= 0.0 {
+            return Ok(None);
+        }
+        let roi = binned::face_roi(bbox);
+        let supersample = ((roi.width.max(roi.height) / w.max(h) as f64).ceil() as u32).clamp(1, 4);
+        fill_from_roi(image, &roi, w, h, supersample, norm, net.input_mut(0));
+        net.run()?;
+        let Some(angles) = self.options.decode(net.output(0), net.output(1)) else {
+            return Ok(None);
         };
-        self.convention
-            .to_camera_direction(YawPitch::new(yaw, pitch), &context)
+        let context = GazeContext {
+            head: *head,
+            normalising_rotation: Rotation3::identity(),
+        };
+        Ok(Some(Gaze {
+            direction: self.options.convention.to_camera_direction(angles, &context),
+            origin: *head,
+            coverage: binned::coverage(bbox, image),
+        }))
     }
+}
+
+/// A normalised-frame (pitch, yaw) as a camera-frame direction.
+fn to_camera(convention: GazeConvention, pitch: f64, yaw: f64, n: &Normalisation) -> UnitVector3<f64> {
+    let context = GazeContext {
+        head: n.centre,
+        normalising_rotation: n.rotation,
+    };
+    convention.to_camera_direction(YawPitch::new(yaw, pitch), &context)
 }
 
 /// The image box of the face model's points under `head`: the face box a binned model crops when
