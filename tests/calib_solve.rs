@@ -47,10 +47,13 @@ fn mei(v: &Value, size: ImageSize) -> Camera {
         f(&v["cx"]),
         f(&v["cy"]),
         f(&v["xi"]),
-        d[0],
-        d[1],
-        d[2],
-        d[3],
+        RadialTangential {
+            k1: d[0],
+            k2: d[1],
+            p1: d[2],
+            p2: d[3],
+            k3: 0.0,
+        },
     ))
 }
 

@@ -43,10 +43,13 @@ fn mei_from(case: &serde_json::Value) -> Mei {
         k[(0, 2)],
         k[(1, 2)],
         f(&case["xi"]),
-        d[0],
-        d[1],
-        d[2],
-        d[3],
+        RadialTangential {
+            k1: d[0],
+            k2: d[1],
+            p1: d[2],
+            p2: d[3],
+            k3: 0.0,
+        },
     )
 }
 
@@ -149,7 +152,20 @@ where
 
 fn example_mei() -> Mei {
     Mei::new(
-        SIZE, 1350.0, 1348.0, 0.4, 642.5, 357.5, 1.2, -0.12, 0.03, 1e-4, -2e-4,
+        SIZE,
+        1350.0,
+        1348.0,
+        0.4,
+        642.5,
+        357.5,
+        1.2,
+        RadialTangential {
+            k1: -0.12,
+            k2: 0.03,
+            p1: 1e-4,
+            p2: -2e-4,
+            k3: 0.0,
+        },
     )
 }
 

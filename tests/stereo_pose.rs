@@ -257,7 +257,20 @@ fn pnp_refinement_of_non_planar_points_matches_opencv_lm() {
 fn nico_like_rig() -> StereoRig {
     let mei = |cx| {
         Camera::Mei(Mei::new(
-            SIZE, 1350.0, 1348.0, 0.0, cx, 357.5, 1.2, -0.12, 0.03, 1e-4, -2e-4,
+            SIZE,
+            1350.0,
+            1348.0,
+            0.0,
+            cx,
+            357.5,
+            1.2,
+            RadialTangential {
+                k1: -0.12,
+                k2: 0.03,
+                p1: 1e-4,
+                p2: -2e-4,
+                k3: 0.0,
+            },
         ))
     };
     StereoRig {

@@ -414,7 +414,20 @@ fn camera_from_file(c: &CameraFile, field: &str) -> Result<Camera, CalibError> {
                 check_finite(field, name, v)?;
             }
             Ok(Camera::Mei(Mei::new(
-                size, fx_px, fy_px, skew_px, cx_px, cy_px, xi, k1, k2, p1, p2,
+                size,
+                fx_px,
+                fy_px,
+                skew_px,
+                cx_px,
+                cy_px,
+                xi,
+                RadialTangential {
+                    k1: k1,
+                    k2: k2,
+                    p1: p1,
+                    p2: p2,
+                    k3: 0.0,
+                },
             )))
         }
     }

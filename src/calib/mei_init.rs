@@ -6,7 +6,7 @@
 //! The median γ over the views starts the refinement (fx = fy = γ).
 
 use super::CalibSolveError;
-use crate::geometry::{ImageSize, Mei};
+use crate::geometry::{ImageSize, Mei, RadialTangential};
 use nalgebra::{DMatrix, DVector, Point2, Point3, SMatrix, SVector};
 
 /// Generalised focal γ of one view, or `None` where the view gives no consistent solution.
@@ -98,5 +98,5 @@ pub(crate) fn initial_mei(
     gammas.sort_by(f64::total_cmp);
     let gamma = gammas[gammas.len() / 2];
     let f = gamma * (1.0 + xi) / 2.0;
-    Ok(Mei::new(size, f, f, 0.0, cx, cy, xi, 0.0, 0.0, 0.0, 0.0))
+    Ok(Mei::new(size, f, f, 0.0, cx, cy, xi, RadialTangential::default()))
 }

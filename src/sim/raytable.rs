@@ -112,10 +112,13 @@ mod tests {
             642.5,
             357.5,
             1.2,
-            -0.12,
-            0.03,
-            1e-4,
-            -2e-4,
+            RadialTangential {
+                k1: -0.12,
+                k2: 0.03,
+                p1: 1e-4,
+                p2: -2e-4,
+                k3: 0.0,
+            },
         );
         let focal_px = 1350.0 / 2.2;
         let cam = Camera::Mei(mei);

@@ -27,7 +27,9 @@ pub struct Mei {
 const MIN_DENOMINATOR: f64 = 1e-9;
 
 impl Mei {
-    #[allow(clippy::too_many_arguments)]
+    /// The intrinsics in OpenCV `omnidir`'s order; the model has no k3, so the distortion's is
+    /// held at zero.
+    #[allow(clippy::too_many_arguments)] // the model's own seven intrinsics, as `omnidir` names them
     pub fn new(
         size: ImageSize,
         fx: f64,
@@ -36,10 +38,7 @@ impl Mei {
         cx: f64,
         cy: f64,
         xi: f64,
-        k1: f64,
-        k2: f64,
-        p1: f64,
-        p2: f64,
+        distortion: RadialTangential,
     ) -> Self {
         Self {
             size,
@@ -50,11 +49,8 @@ impl Mei {
             cy,
             xi,
             distortion: RadialTangential {
-                k1,
-                k2,
-                p1,
-                p2,
                 k3: 0.0,
+                ..distortion
             },
         }
     }
@@ -156,8 +152,13 @@ impl CameraModel for Mei {
     }
 
     fn with_params(&self, p: &SVector<f64, 10>) -> Self {
-        Self::new(
-            self.size, p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9],
-        )
+        let distortion = RadialTangential {
+            k1: p[6],
+            k2: p[7],
+            p1: p[8],
+            p2: p[9],
+            k3: 0.0,
+        };
+        Self::new(self.size, p[0], p[1], p[2], p[3], p[4], p[5], distortion)
     }
 }
