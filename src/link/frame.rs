@@ -50,8 +50,7 @@ impl core::fmt::Display for Hex<'_> {
 #[derive(Debug, Default)]
 pub struct FrameDecoder {
     cobs: cobs::DecoderState,
-    buf: [u8; MAX_PAYLOAD_LEN],
-    len: usize,
+    buf: heapless::Vec<u8, MAX_PAYLOAD_LEN>,
     /// Set after an overlong frame until its 0x00 arrives.
     discarding: bool,
 }
@@ -74,22 +73,18 @@ impl FrameDecoder {
         match self.cobs.feed(byte) {
             Ok(DecodeResult::NoData) => None,
             Ok(DecodeResult::DataStart) => {
-                self.len = 0;
+                self.buf.clear();
                 None
             }
             Ok(DecodeResult::DataContinue(value)) => {
-                if self.len == self.buf.len() {
+                if self.buf.push(value).is_err() {
                     self.cobs = cobs::DecoderState::default();
                     self.discarding = true;
                     return Some(Err(WireError::Overlong));
                 }
-                self.buf[self.len] = value;
-                self.len += 1;
                 None
             }
-            Ok(DecodeResult::DataComplete) => {
-                Some(Message::parse(&Packet::new_unchecked(&self.buf[..self.len])))
-            }
+            Ok(DecodeResult::DataComplete) => Some(Message::parse(&Packet::new_unchecked(&self.buf[..]))),
             // The crate only fails on a 0x00 inside a COBS block, so this byte
             // already ends the frame and its state machine is back to idle.
             Err(_) => Some(Err(WireError::Cobs)),

@@ -1,49 +1,46 @@
 //! Latency percentiles over a fixed window of recent frames: no allocation, O(n) per query.
 
+use heapless::HistoryBuf;
+
 /// Frames kept for percentiles (about 2 minutes at 30 Hz).
 pub const WINDOW: usize = 4096;
 
 #[derive(Clone)]
 pub struct LatencyWindow {
-    samples: [u32; WINDOW],
+    samples: HistoryBuf<u32, WINDOW>,
+    /// Where a quantile query reorders a copy of the samples.
     scratch: [u32; WINDOW],
-    next: usize,
-    len: usize,
 }
 
 impl Default for LatencyWindow {
     fn default() -> Self {
         Self {
-            samples: [0; WINDOW],
+            samples: HistoryBuf::new(),
             scratch: [0; WINDOW],
-            next: 0,
-            len: 0,
         }
     }
 }
 
 impl LatencyWindow {
     pub fn push(&mut self, micros: u32) {
-        self.samples[self.next] = micros;
-        self.next = (self.next + 1) % WINDOW;
-        self.len = (self.len + 1).min(WINDOW);
+        self.samples.write(micros);
     }
 
     pub fn len(&self) -> usize {
-        self.len
+        self.samples.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.samples.is_empty()
     }
 
     /// The q-quantile (0..1) by nearest rank, or 0 when empty.
     pub fn quantile(&mut self, q: f64) -> u32 {
-        if self.len == 0 {
+        let n = self.samples.len();
+        if n == 0 {
             return 0;
         }
-        let n = self.len;
-        self.scratch[..n].copy_from_slice(&self.samples[..n]);
+        self.scratch[..n].copy_from_slice(self.samples.as_slice());
         let rank = ((q.clamp(0.0, 1.0) * n as f64).ceil() as usize).clamp(1, n) - 1;
         *self.scratch[..n].select_nth_unstable(rank).1
     }

@@ -1,5 +1,6 @@
 //! The temporal layer: smoothing of the hit point, fixations on a cell, and a confidence score.
 
+use heapless::HistoryBuf;
 use nalgebra::Point2;
 
 /// One-Euro filter (Casiez et al. 2012) on a 2D point: little lag when the gaze moves fast,
@@ -54,12 +55,11 @@ pub const MAX_MEDIAN_WINDOW: usize = 15;
 
 /// Component-wise median of the last `window` hit points: robust to single wild frames (a blink,
 /// a mesh glitch), at the price of a lag of half the window.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct WindowedMedian2 {
     window: usize,
-    samples: [Point2<f64>; MAX_MEDIAN_WINDOW],
-    len: usize,
-    next: usize,
+    /// Holds the most recent `MAX_MEDIAN_WINDOW`; the median reads the newest `window` of them.
+    samples: HistoryBuf<Point2<f64>, MAX_MEDIAN_WINDOW>,
     last: Option<(Point2<f64>, u64)>,
 }
 
@@ -68,29 +68,26 @@ impl WindowedMedian2 {
         let window = window.clamp(1, MAX_MEDIAN_WINDOW);
         Self {
             window,
-            samples: [Point2::origin(); MAX_MEDIAN_WINDOW],
-            len: 0,
-            next: 0,
+            samples: HistoryBuf::new(),
             last: None,
         }
     }
 
     pub fn reset(&mut self) {
-        self.len = 0;
-        self.next = 0;
+        self.samples.clear();
         self.last = None;
     }
 
     /// Filters a sample taken at `t_us`; returns the median point and its speed (mm/s).
     pub fn filter(&mut self, x: Point2<f64>, t_us: u64) -> (Point2<f64>, f64) {
-        self.samples[self.next] = x;
-        self.next = (self.next + 1) % self.window;
-        self.len = (self.len + 1).min(self.window);
+        self.samples.write(x);
         let mut xs = [0.0; MAX_MEDIAN_WINDOW];
         let mut ys = [0.0; MAX_MEDIAN_WINDOW];
-        for (i, p) in self.samples[..self.len].iter().enumerate() {
+        let mut len = 0;
+        for (i, p) in self.samples.oldest_ordered().rev().take(self.window).enumerate() {
             xs[i] = p.x;
             ys[i] = p.y;
+            len = i + 1;
         }
         let median = |v: &mut [f64]| {
             v.sort_unstable_by(f64::total_cmp);
@@ -101,7 +98,7 @@ impl WindowedMedian2 {
                 (v[n / 2 - 1] + v[n / 2]) / 2.0
             }
         };
-        let y = Point2::new(median(&mut xs[..self.len]), median(&mut ys[..self.len]));
+        let y = Point2::new(median(&mut xs[..len]), median(&mut ys[..len]));
         let speed = match self.last {
             Some((prev, t)) if t_us > t => (y - prev).norm() / ((t_us - t) as f64 * 1e-6),
             _ => 0.0,
@@ -122,7 +119,7 @@ pub enum SmootherKind {
 /// The configured smoother. One lives in each pipeline for its whole life; boxing the larger
 /// variant would only add an allocation.
 #[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub enum Smoother {
     OneEuro(OneEuro2),
     Median(WindowedMedian2),
