@@ -202,7 +202,7 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for StampedOnDe
         out: &mut crate::capture::StereoFrame,
     ) -> Result<(), crate::capture::CaptureError> {
         self.0.next_pair(out)?;
-        out.timestamp_us = crate::capture::clock::monotonic_us();
+        out.timestamp_us = crate::clock::monotonic_us();
         Ok(())
     }
 
@@ -230,7 +230,7 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for PacedCamera
         &mut self,
         out: &mut crate::capture::StereoFrame,
     ) -> Result<(), crate::capture::CaptureError> {
-        use crate::capture::clock::monotonic_us;
+        use crate::clock::monotonic_us;
         let start = *self.start_us.get_or_insert_with(monotonic_us);
         let tick_at = |k: u64| start + (k as f64 * self.period_us) as u64;
         let now = monotonic_us();

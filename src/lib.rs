@@ -7,9 +7,11 @@
 //! scenes with exact truth; [`eval`] scores gaze methods with the paper's metrics.
 
 pub mod alloc_count;
+pub mod backoff;
 pub mod bench;
 pub mod calib;
 pub mod capture;
+pub mod clock;
 pub mod demo;
 pub mod eval;
 pub mod geometry;

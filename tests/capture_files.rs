@@ -1,10 +1,10 @@
 //! Decoding and replay against real PNG/JPEG files written here: colour conversions, damaged files
 //! (errors, never panics), the simulator's and the paper's directory layouts, pacing and looping.
 
-use nico_gaze::capture::clock::{Clock, ManualClock};
 use nico_gaze::capture::decode::{decode_jpeg, Decoder};
 use nico_gaze::capture::replay::{ReplayConfig, ReplaySource};
 use nico_gaze::capture::{CaptureError, Eye, FrameSource, Recovery, StereoFrame};
+use nico_gaze::clock::{Clock, ManualClock};
 use nico_gaze::image::RgbImage;
 use proptest::prelude::*;
 use std::path::PathBuf;

@@ -10,7 +10,8 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use nico_gaze::link::{listen, Backoff, CellSink, FrameDecoder, LinkError, Message, PtySink, SerialSink};
+use nico_gaze::backoff::Backoff;
+use nico_gaze::link::{listen, CellSink, FrameDecoder, LinkError, Message, PtySink, SerialSink};
 use serialport::{SerialPort, TTYPort};
 
 /// Pty numbers are reused as soon as one closes, so a test retrying an old
@@ -49,10 +50,7 @@ fn read_items(port: &mut TTYPort, n: usize) -> Vec<Result<Message, nico_gaze::li
 }
 
 fn fast_backoff() -> Backoff {
-    Backoff {
-        initial: Duration::from_millis(20),
-        max: Duration::from_millis(80),
-    }
+    Backoff::new(Duration::from_millis(20), Duration::from_millis(80))
 }
 
 /// A port opener whose target path the test can change, like a USB adapter

@@ -6,9 +6,9 @@
 mod common;
 
 use common::*;
-use nico_gaze::capture::clock::monotonic_us;
 use nico_gaze::capture::fault::{FaultConfig, FaultInjector};
 use nico_gaze::capture::memory::MemorySource;
+use nico_gaze::clock::monotonic_us;
 use nico_gaze::link::{CellSink, HealthFlags, LinkError, Message};
 use nico_gaze::pipeline::runner::{run, RunOptions};
 use nico_gaze::pipeline::{ModelSet, PipelineConfig, Profile};

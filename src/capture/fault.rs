@@ -2,8 +2,8 @@
 //! misbehave the way cameras do — lost, late, repeated, damaged and truncated frames, unplugging —
 //! at configured rates and reproducibly from a seed, so the loop's handling of each is tested.
 
-use super::clock::{Clock, MonotonicClock};
 use super::{CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
+use crate::clock::{Clock, MonotonicClock};
 use crate::rng::SplitMix64;
 use std::path::PathBuf;
 
@@ -214,8 +214,8 @@ impl<S: FrameSource, C: Clock> FrameSource for FaultInjector<S, C> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::capture::clock::ManualClock;
     use crate::capture::memory::MemorySource;
+    use crate::clock::ManualClock;
 
     fn source() -> MemorySource {
         let mut frames = Vec::new();

@@ -1,8 +1,8 @@
 //! A source over frames held in memory: for tests and benchmarks of everything downstream of capture,
 //! with no decoding and no allocation per frame.
 
-use super::clock::monotonic_us;
 use super::{CaptureError, FrameSource, SourceHealth, StereoFrame};
+use crate::clock::monotonic_us;
 
 /// Cycles through its frames for ever (or `limit` pairs), copying each into the caller's buffers.
 /// Timestamps advance by the nominal period from a start time; nothing sleeps.

@@ -4,8 +4,6 @@
 //! Every source writes into caller-owned [`StereoFrame`] buffers sized once at start; errors say what
 //! the loop should do next ([`CaptureError::recovery`]) and no input makes a source panic.
 
-pub mod backoff;
-pub mod clock;
 pub mod decode;
 pub mod fault;
 pub mod format;
@@ -54,7 +52,7 @@ impl<S: FrameSource + ?Sized> FrameSource for Box<S> {
 pub struct StereoFrame {
     pub left: RgbImage,
     pub right: RgbImage,
-    /// Capture time of the left image, µs on the monotonic clock ([`clock::monotonic_us`]).
+    /// Capture time of the left image, µs on the monotonic clock ([`crate::clock::monotonic_us`]).
     pub timestamp_us: u64,
     /// Right capture time minus left, µs: how far apart the two exposures were.
     pub skew_us: i64,

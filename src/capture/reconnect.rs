@@ -1,9 +1,9 @@
 //! Keeps a camera source alive across unplugging: when it reports `Disconnected`, it is dropped and
 //! reopened with exponential backoff, so the loop just counts the errors and keeps asking for frames.
 
-use super::backoff::Backoff;
-use super::clock::{Clock, MonotonicClock};
 use super::{CaptureError, FrameSource, Recovery, SourceHealth, StereoFrame};
+use crate::backoff::Backoff;
+use crate::clock::{Clock, MonotonicClock};
 
 pub struct Reconnect<S, F, C: Clock = MonotonicClock> {
     open: F,
@@ -147,8 +147,8 @@ fn add(a: SourceHealth, b: SourceHealth) -> SourceHealth {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::capture::clock::ManualClock;
     use crate::capture::memory::MemorySource;
+    use crate::clock::ManualClock;
     use std::cell::RefCell;
     use std::path::PathBuf;
     use std::rc::Rc;

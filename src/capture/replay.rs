@@ -6,9 +6,9 @@
 //! counted, never fatal. Timestamps are capture times of a virtual camera running at the nominal rate
 //! from the moment of opening; with real-time pacing the source also waits until each capture time.
 
-use super::clock::{duration_us, Clock, MonotonicClock};
 use super::decode::{Decoder, ImageKind};
 use super::{CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
+use crate::clock::{duration_us, Clock, MonotonicClock};
 use std::cmp::Ordering;
 use std::collections::HashMap;
 use std::io::Read;

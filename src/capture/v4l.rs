@@ -3,8 +3,6 @@
 //! [`super::pairing`]. Only compiled and partly tested here (no V4L2 in the build machine's kernel):
 //! opening, error mapping and everything pure is tested; streaming needs the robot.
 
-use super::backoff::Backoff;
-use super::clock::monotonic_us;
 use super::decode::decode_jpeg;
 use super::format::{
     check_applied, negotiate, FormatOffer, FormatRequest, Interval, Negotiated, PixelFormat,
@@ -14,6 +12,8 @@ use super::pairing::{Pairer, PairingConfig, Step};
 use super::reconnect::Reconnect;
 use super::yuyv::yuyv_to_rgb;
 use super::{CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
+use crate::backoff::Backoff;
+use crate::clock::monotonic_us;
 use std::io;
 use std::path::{Path, PathBuf};
 use std::time::Duration;

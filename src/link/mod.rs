@@ -24,7 +24,7 @@ pub use gaze::{confidence_to_wire, Cell, GazeFlags, GazePacket, GazeRepr, TableP
 pub use listen::{listen, listen_reader, ListenStats};
 pub use message::{Message, MAX_PAYLOAD_LEN};
 pub use pty::PtySink;
-pub use serial::{Backoff, PortOpener, SerialSink, SystemPort};
+pub use serial::{PortOpener, SerialSink, SystemPort};
 pub use sink::{CellSink, FrameWriter, StdoutSink, TextSink, Tracer};
 pub use status::{HealthFlags, StatusPacket, StatusRepr};
 pub use wire::{Kind, Packet, WireError, CRC16, VERSION};

@@ -5,7 +5,7 @@
 //! exponential backoff so a missing adapter costs one `open` per interval.
 
 use std::io::Write;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serialport::{ClearBuffer, SerialPort};
 
@@ -13,6 +13,8 @@ use super::error::LinkError;
 use super::frame::{encode_frame, MAX_FRAME_LEN};
 use super::message::Message;
 use super::sink::CellSink;
+use crate::backoff::Backoff;
+use crate::clock::{Clock, MonotonicClock};
 
 /// How to (re)open the port; tests substitute their own.
 pub trait PortOpener {
@@ -52,39 +54,13 @@ impl PortOpener for SystemPort {
     }
 }
 
-/// Reconnect delays: `initial`, doubling per failed attempt, capped at `max`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Backoff {
-    pub initial: Duration,
-    pub max: Duration,
-}
-
-impl Default for Backoff {
-    fn default() -> Backoff {
-        Backoff {
-            initial: Duration::from_millis(100),
-            max: Duration::from_secs(5),
-        }
-    }
-}
-
-impl Backoff {
-    /// The wait after the `failures`-th consecutive failed open (1-based).
-    pub fn delay(&self, failures: u32) -> Duration {
-        let doublings = failures.saturating_sub(1).min(31);
-        self.initial.saturating_mul(1 << doublings).min(self.max)
-    }
-}
-
 /// Frames to a serial port, reopened with [`Backoff`] after any failure.
 /// `is_connected` is what the status message's `serial_ok` should report.
-pub struct SerialSink<O: PortOpener = SystemPort> {
+pub struct SerialSink<O: PortOpener = SystemPort, C: Clock = MonotonicClock> {
     opener: O,
     backoff: Backoff,
+    clock: C,
     port: Option<Box<dyn SerialPort>>,
-    failures: u32,
-    /// No open is attempted before this instant.
-    retry_at: Option<Instant>,
 }
 
 impl SerialSink<SystemPort> {
@@ -96,12 +72,18 @@ impl SerialSink<SystemPort> {
 
 impl<O: PortOpener> SerialSink<O> {
     pub fn with_opener(opener: O, backoff: Backoff) -> SerialSink<O> {
+        SerialSink::with_clock(opener, backoff, MonotonicClock)
+    }
+}
+
+impl<O: PortOpener, C: Clock> SerialSink<O, C> {
+    /// A sink whose reopen schedule runs on `clock` (tests pass a manual one).
+    pub fn with_clock(opener: O, backoff: Backoff, clock: C) -> SerialSink<O, C> {
         SerialSink {
             opener,
             backoff,
+            clock,
             port: None,
-            failures: 0,
-            retry_at: None,
         }
     }
 
@@ -109,29 +91,28 @@ impl<O: PortOpener> SerialSink<O> {
         self.port.is_some()
     }
 
-    fn connect(&mut self, now: Instant) -> Result<&mut Box<dyn SerialPort>, LinkError> {
+    fn connect(&mut self) -> Result<&mut Box<dyn SerialPort>, LinkError> {
         let port = match self.port.take() {
             Some(port) => port,
-            None => self.reopen(now)?,
+            None => self.reopen(self.clock.now_us())?,
         };
         Ok(self.port.insert(port))
     }
 
-    fn reopen(&mut self, now: Instant) -> Result<Box<dyn SerialPort>, LinkError> {
-        if let Some(at) = self.retry_at.filter(|at| now < *at) {
-            return Err(LinkError::Disconnected { retry_in: at - now });
+    fn reopen(&mut self, now_us: u64) -> Result<Box<dyn SerialPort>, LinkError> {
+        if !self.backoff.is_ready(now_us) {
+            let retry_in = Duration::from_micros(self.backoff.ready_at_us() - now_us);
+            return Err(LinkError::Disconnected { retry_in });
         }
         match self.opener.open().and_then(prepare) {
             Ok(port) => {
                 tracing::info!(port = ?port.name(), "serial link up");
-                self.failures = 0;
-                self.retry_at = None;
+                self.backoff.succeeded();
                 Ok(port)
             }
             Err(err) => {
-                self.failures = self.failures.saturating_add(1);
-                let delay = self.backoff.delay(self.failures);
-                self.retry_at = Some(now + delay);
+                self.backoff.failed(now_us);
+                let delay = Duration::from_micros(self.backoff.ready_at_us() - now_us);
                 tracing::debug!(%err, ?delay, "serial open failed");
                 Err(err.into())
             }
@@ -147,11 +128,11 @@ fn prepare(mut port: Box<dyn SerialPort>) -> serialport::Result<Box<dyn SerialPo
     Ok(port)
 }
 
-impl<O: PortOpener> CellSink for SerialSink<O> {
+impl<O: PortOpener, C: Clock> CellSink for SerialSink<O, C> {
     fn send(&mut self, msg: &Message) -> Result<(), LinkError> {
         let mut frame = [0u8; MAX_FRAME_LEN];
         let len = encode_frame(msg, &mut frame)?;
-        let port = self.connect(Instant::now())?;
+        let port = self.connect()?;
         // No flush: tcdrain can block without bound on stuck flow control.
         if let Err(err) = port.write_all(&frame[..len]) {
             // Discard queued bytes so closing cannot wait on a dead line.
@@ -167,19 +148,9 @@ impl<O: PortOpener> CellSink for SerialSink<O> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::clock::ManualClock;
     use crate::link::{HealthFlags, StatusRepr};
     use std::cell::Cell as Counter;
-
-    #[test]
-    fn backoff_doubles_and_caps() {
-        let b = Backoff {
-            initial: Duration::from_millis(10),
-            max: Duration::from_millis(70),
-        };
-        let ms: Vec<u128> = (1..=6).map(|n| b.delay(n).as_millis()).collect();
-        assert_eq!(ms, [10, 20, 40, 70, 70, 70]);
-        assert_eq!(b.delay(u32::MAX), b.max);
-    }
 
     #[test]
     fn failed_open_is_not_retried_before_the_backoff_expires() {
@@ -191,12 +162,11 @@ mod tests {
                 "unplugged",
             ))
         };
-        let mut sink = SerialSink::with_opener(
+        let clock = ManualClock::new(1_000_000);
+        let mut sink = SerialSink::with_clock(
             opener,
-            Backoff {
-                initial: Duration::from_secs(60),
-                max: Duration::from_secs(60),
-            },
+            Backoff::new(Duration::from_secs(60), Duration::from_secs(60)),
+            clock.clone(),
         );
         let msg = Message::Status(StatusRepr {
             seq: 0,
@@ -212,5 +182,8 @@ mod tests {
         }
         assert_eq!(attempts.get(), 1);
         assert!(!sink.is_connected());
+        clock.advance(Duration::from_secs(60));
+        assert!(matches!(sink.send(&msg), Err(LinkError::Serial(_))));
+        assert_eq!(attempts.get(), 2);
     }
 }

@@ -3,7 +3,8 @@
 //! the loop, only `stop`, the end of a recording, or a fatal source error do.
 
 use super::{stats::LatencyWindow, tracker::FrameOutcome, GazePipeline};
-use crate::capture::{clock::monotonic_us, CaptureError, FrameSource, Recovery, StereoFrame};
+use crate::capture::{CaptureError, FrameSource, Recovery, StereoFrame};
+use crate::clock::monotonic_us;
 use crate::infer::InferError;
 use crate::link::{
     confidence_to_wire, Cell, CellSink, GazeFlags, GazeRepr, HealthFlags, Message, StatusRepr, TablePoint,

@@ -1,5 +1,6 @@
-//! Time for capture: the kernel's monotonic clock (the one V4L2 drivers stamp buffers with), behind a
-//! trait so pacing, backoff and fault delays are tested with a manual clock instead of sleeping.
+//! Time for the device wrappers: the kernel's monotonic clock (the one V4L2 drivers stamp buffers
+//! with), behind a trait so pacing, backoff and fault delays are tested with a manual clock instead
+//! of sleeping.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;

@@ -1,7 +1,9 @@
-//! Exponential backoff for reopening a camera: retry quickly after a glitch, then ever more slowly so a
-//! camera left unplugged does not keep a core busy with failing opens.
+//! Exponential backoff for reopening a device (a camera, the serial adapter): retry quickly after a
+//! glitch, then ever more slowly so a device left unplugged does not keep a core busy with failing
+//! opens. Time is passed in (µs on the caller's [`crate::clock::Clock`]), so wrappers are tested
+//! with a manual clock.
 
-use super::clock::duration_us;
+use crate::clock::duration_us;
 use std::time::Duration;
 
 #[derive(Debug, Clone, PartialEq, Eq)]
