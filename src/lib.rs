@@ -14,6 +14,7 @@ pub mod capture;
 pub mod clock;
 pub mod demo;
 pub mod eval;
+pub mod fault;
 pub mod geometry;
 pub mod image;
 pub mod infer;

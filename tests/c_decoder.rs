@@ -127,12 +127,12 @@ fn c_decodes_a_clean_stream_to_identical_fields() {
 fn c_and_rust_agree_on_a_fault_injected_stream() {
     let Some(exe) = decoder() else { return };
     let config = FaultConfig {
-        drop_pct: 5,
-        corrupt_pct: 15,
-        truncate_pct: 10,
-        duplicate_pct: 5,
+        drop: 0.05,
+        corrupt: 0.15,
+        truncate: 0.10,
+        duplicate: 0.05,
     };
-    let mut sink = FrameWriter::new(FaultInjector::new(Vec::new(), config, 0x5EED));
+    let mut sink = FrameWriter::new(FaultInjector::new(Vec::new(), config, 0x5EED).unwrap());
     for _ in 0..4 {
         for msg in messages() {
             sink.send(&msg).unwrap();

@@ -105,7 +105,8 @@ fn a_lost_camera_keeps_heartbeats_going_with_its_health_flag() {
         disconnect_calls: 2,
         ..FaultConfig::default()
     };
-    let mut source = FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(6), config, 7);
+    let mut source =
+        FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(6), config, 7).unwrap();
     let mut sink = Recorder::default();
     let stats = run(
         &mut p,
@@ -142,7 +143,8 @@ fn corrupt_and_truncated_frames_are_skipped_and_counted() {
         truncate: 0.4,
         ..FaultConfig::default()
     };
-    let mut source = FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(8), config, 3);
+    let mut source =
+        FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(8), config, 3).unwrap();
     let mut sink = Recorder::default();
     let stats = run(
         &mut p,

@@ -4,10 +4,12 @@
 
 use super::{CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
 use crate::clock::{Clock, MonotonicClock};
+use crate::fault::{check_rates, InvalidRate};
 use crate::rng::SplitMix64;
 use std::path::PathBuf;
 
-/// Probabilities are per delivered pair (drop: per pair read from the inner source).
+/// Probabilities, each in [0, 1], are per delivered pair (drop: per pair read from the inner
+/// source); they are drawn independently.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FaultConfig {
     pub drop: f64,
@@ -76,21 +78,37 @@ pub struct FaultInjector<S, C: Clock = MonotonicClock> {
     repeat_due: bool,
 }
 
+impl FaultConfig {
+    fn check(&self) -> Result<(), InvalidRate> {
+        check_rates(&[
+            ("drop", self.drop),
+            ("delay", self.delay),
+            ("duplicate", self.duplicate),
+            ("corrupt", self.corrupt),
+            ("truncate", self.truncate),
+            ("disconnect", self.disconnect),
+        ])
+    }
+}
+
 impl<S: FrameSource> FaultInjector<S> {
-    pub fn new(inner: S, config: FaultConfig, seed: u64) -> Self {
+    /// The same seed and source always give the same faults; `InvalidRate` for a rate that is not
+    /// a probability.
+    pub fn new(inner: S, config: FaultConfig, seed: u64) -> Result<Self, InvalidRate> {
         Self::with_clock(inner, config, seed, MonotonicClock)
     }
 }
 
 impl<S: FrameSource, C: Clock> FaultInjector<S, C> {
-    pub fn with_clock(inner: S, config: FaultConfig, seed: u64, clock: C) -> Self {
+    pub fn with_clock(inner: S, config: FaultConfig, seed: u64, clock: C) -> Result<Self, InvalidRate> {
+        config.check()?;
         // the duplicate buffer is sized now so duplicating never allocates mid-stream
         let repeat = if config.duplicate > 0.0 {
             StereoFrame::for_source(&inner)
         } else {
             StereoFrame::new(0, 0)
         };
-        Self {
+        Ok(Self {
             inner,
             config,
             rng: SplitMix64::new(seed),
@@ -99,15 +117,23 @@ impl<S: FrameSource, C: Clock> FaultInjector<S, C> {
             down_for: 0,
             repeat,
             repeat_due: false,
-        }
+        })
     }
 
     pub fn stats(&self) -> FaultStats {
         self.stats
     }
 
-    pub fn inner(&self) -> &S {
+    pub fn get_ref(&self) -> &S {
         &self.inner
+    }
+
+    pub fn get_mut(&mut self) -> &mut S {
+        &mut self.inner
+    }
+
+    pub fn into_inner(self) -> S {
+        self.inner
     }
 
     fn disconnected() -> CaptureError {
@@ -230,7 +256,7 @@ mod tests {
 
     /// One line per call: what came out.
     fn trace(config: FaultConfig, seed: u64, calls: usize) -> Vec<String> {
-        let mut src = FaultInjector::with_clock(source(), config, seed, ManualClock::new(0));
+        let mut src = FaultInjector::with_clock(source(), config, seed, ManualClock::new(0)).unwrap();
         let mut out = StereoFrame::for_source(&src);
         (0..calls)
             .map(|_| match src.next_pair(&mut out) {
@@ -343,7 +369,7 @@ mod tests {
             ),
         ] {
             let clock = ManualClock::new(0);
-            let mut src = FaultInjector::with_clock(source(), config, 7, clock.clone());
+            let mut src = FaultInjector::with_clock(source(), config, 7, clock.clone()).unwrap();
             let mut out = StereoFrame::for_source(&src);
             let mut errors = 0u64;
             for _ in 0..n {
@@ -352,7 +378,7 @@ mod tests {
                 }
             }
             let s = src.stats();
-            let inner = src.inner().health().delivered;
+            let inner = src.get_ref().health().delivered;
             match name {
                 "drop" => {
                     assert_rate(s.dropped, inner, 0.2, name);
@@ -392,7 +418,7 @@ mod tests {
             c
         };
         // duplicate: the same pair, sequence and time, twice
-        let mut src = FaultInjector::new(source(), config(|c| c.duplicate = 1.0), 1);
+        let mut src = FaultInjector::new(source(), config(|c| c.duplicate = 1.0), 1).unwrap();
         src.next_pair(&mut out).unwrap();
         let first = out.clone();
         src.next_pair(&mut out).unwrap();
@@ -400,7 +426,7 @@ mod tests {
         src.next_pair(&mut out).unwrap();
         assert_eq!(out.sequence, 1);
         // corrupt: pixels change, metadata does not
-        let mut src = FaultInjector::new(source(), config(|c| c.corrupt = 1.0), 1);
+        let mut src = FaultInjector::new(source(), config(|c| c.corrupt = 1.0), 1).unwrap();
         src.next_pair(&mut out).unwrap();
         let mut clean = StereoFrame::new(8, 6);
         source().next_pair(&mut clean).unwrap();
@@ -415,14 +441,14 @@ mod tests {
             c.delay = 1.0;
             c.delay_mode = DelayMode::Timestamp;
         });
-        let mut src = FaultInjector::with_clock(source(), cfg, 1, clock.clone());
+        let mut src = FaultInjector::with_clock(source(), cfg, 1, clock.clone()).unwrap();
         src.next_pair(&mut out).unwrap();
         assert_eq!(
             (out.timestamp_us, clock.now_us()),
             (clean.timestamp_us + 50_000, 0)
         );
         // disconnect: k calls of Disconnected, then frames again, reported in health
-        let mut src = FaultInjector::new(source(), config(|c| c.disconnect_calls = 3), 1);
+        let mut src = FaultInjector::new(source(), config(|c| c.disconnect_calls = 3), 1).unwrap();
         src.config.disconnect = 1.0;
         for _ in 0..3 {
             let e = src.next_pair(&mut out).unwrap_err();
@@ -433,7 +459,7 @@ mod tests {
         assert_eq!(src.health().disconnects, 3);
         assert!(src.health().connected);
         // truncate: an error the loop skips
-        let mut src = FaultInjector::new(source(), config(|c| c.truncate = 1.0), 1);
+        let mut src = FaultInjector::new(source(), config(|c| c.truncate = 1.0), 1).unwrap();
         let e = src.next_pair(&mut out).unwrap_err();
         assert!(matches!(e, CaptureError::Truncated { .. }));
         assert_eq!(e.recovery(), crate::capture::Recovery::Skip);

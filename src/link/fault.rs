@@ -4,17 +4,33 @@
 //! [`FrameWriter`](super::FrameWriter) produces), so faults hit whole frames
 //! the way a noisy UART or a flaky USB adapter does.
 
+use crate::fault::{check_rates, InvalidRate};
 use crate::rng::SplitMix64;
 use std::io::{self, Write};
 
-/// Percent chances per frame; they are exclusive (at most one fault a frame)
-/// and should sum to at most 100.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// Probabilities per frame, each in [0, 1]; they are exclusive (at most one fault a frame), so
+/// they must also sum to at most 1.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FaultConfig {
-    pub drop_pct: u8,
-    pub corrupt_pct: u8,
-    pub truncate_pct: u8,
-    pub duplicate_pct: u8,
+    pub drop: f64,
+    pub corrupt: f64,
+    pub truncate: f64,
+    pub duplicate: f64,
+}
+
+impl FaultConfig {
+    fn check(&self) -> Result<(), InvalidRate> {
+        check_rates(&[
+            ("drop", self.drop),
+            ("corrupt", self.corrupt),
+            ("truncate", self.truncate),
+            ("duplicate", self.duplicate),
+            (
+                "drop + corrupt + truncate + duplicate",
+                self.drop + self.corrupt + self.truncate + self.duplicate,
+            ),
+        ])
+    }
 }
 
 /// What the injector did, to compare with what a decoder saw.
@@ -36,14 +52,16 @@ pub struct FaultInjector<W: Write> {
 }
 
 impl<W: Write> FaultInjector<W> {
-    /// The same seed and input always give the same faults.
-    pub fn new(inner: W, config: FaultConfig, seed: u64) -> FaultInjector<W> {
-        FaultInjector {
+    /// The same seed and input always give the same faults; `InvalidRate` for a rate that is
+    /// not a probability.
+    pub fn new(inner: W, config: FaultConfig, seed: u64) -> Result<FaultInjector<W>, InvalidRate> {
+        config.check()?;
+        Ok(FaultInjector {
             inner,
             config,
             rng: SplitMix64::new(seed),
             stats: FaultStats::default(),
-        }
+        })
     }
 
     pub fn stats(&self) -> FaultStats {
@@ -52,6 +70,10 @@ impl<W: Write> FaultInjector<W> {
 
     pub fn get_ref(&self) -> &W {
         &self.inner
+    }
+
+    pub fn get_mut(&mut self) -> &mut W {
+        &mut self.inner
     }
 
     pub fn into_inner(self) -> W {
@@ -70,13 +92,13 @@ impl<W: Write> Write for FaultInjector<W> {
             return Ok(0);
         }
         let c = self.config;
-        let roll = (self.rng.next_u64() % 100) as u8;
-        let mut bound = c.drop_pct;
+        let roll = self.rng.uniform();
+        let mut bound = c.drop;
         if roll < bound {
             self.stats.dropped += 1;
             return Ok(frame.len());
         }
-        bound = bound.saturating_add(c.corrupt_pct);
+        bound += c.corrupt;
         if roll < bound {
             self.stats.corrupted += 1;
             let mut copy = [0u8; 256];
@@ -88,7 +110,7 @@ impl<W: Write> Write for FaultInjector<W> {
             self.inner.write_all(&copy[..len])?;
             return Ok(len);
         }
-        bound = bound.saturating_add(c.truncate_pct);
+        bound += c.truncate;
         if roll < bound {
             self.stats.truncated += 1;
             // Cut before the delimiter: the stump merges with the next frame.
@@ -96,7 +118,7 @@ impl<W: Write> Write for FaultInjector<W> {
             self.inner.write_all(&frame[..keep])?;
             return Ok(frame.len());
         }
-        bound = bound.saturating_add(c.duplicate_pct);
+        bound += c.duplicate;
         if roll < bound {
             self.stats.duplicated += 1;
             self.inner.write_all(frame)?;
@@ -118,7 +140,7 @@ mod tests {
 
     #[test]
     fn no_faults_configured_passes_bytes_through() {
-        let mut inj = FaultInjector::new(Vec::new(), FaultConfig::default(), 1);
+        let mut inj = FaultInjector::new(Vec::new(), FaultConfig::default(), 1).unwrap();
         inj.write_all(b"abc\0").unwrap();
         assert_eq!(inj.get_ref(), b"abc\0");
         assert_eq!(inj.stats().passed, 1);
@@ -127,23 +149,23 @@ mod tests {
     #[test]
     fn each_fault_kind_does_what_it_says() {
         let frame = [1u8, 2, 3, 4, 0];
-        let all = |pct| FaultInjector::new(Vec::new(), pct, 7);
+        let all = |config| FaultInjector::new(Vec::new(), config, 7).unwrap();
         let mut drop = all(FaultConfig {
-            drop_pct: 100,
+            drop: 1.0,
             ..Default::default()
         });
         drop.write_all(&frame).unwrap();
         assert!(drop.get_ref().is_empty());
 
         let mut dup = all(FaultConfig {
-            duplicate_pct: 100,
+            duplicate: 1.0,
             ..Default::default()
         });
         dup.write_all(&frame).unwrap();
         assert_eq!(dup.get_ref().as_slice(), [frame, frame].concat().as_slice());
 
         let mut cut = all(FaultConfig {
-            truncate_pct: 100,
+            truncate: 1.0,
             ..Default::default()
         });
         cut.write_all(&frame).unwrap();
@@ -151,7 +173,7 @@ mod tests {
         assert!(frame.starts_with(cut.get_ref()));
 
         let mut bad = all(FaultConfig {
-            corrupt_pct: 100,
+            corrupt: 1.0,
             ..Default::default()
         });
         bad.write_all(&frame).unwrap();
@@ -160,15 +182,31 @@ mod tests {
     }
 
     #[test]
+    fn rates_that_are_not_exclusive_probabilities_are_refused() {
+        let over = |config| FaultInjector::new(Vec::new(), config, 1).err().map(|e| e.name);
+        let each = FaultConfig {
+            drop: 0.6,
+            corrupt: 0.6,
+            ..Default::default()
+        };
+        assert_eq!(over(each), Some("drop + corrupt + truncate + duplicate"));
+        let negative = FaultConfig {
+            truncate: -0.1,
+            ..Default::default()
+        };
+        assert_eq!(over(negative), Some("truncate"));
+    }
+
+    #[test]
     fn same_seed_same_faults() {
         let cfg = FaultConfig {
-            drop_pct: 25,
-            corrupt_pct: 25,
-            truncate_pct: 25,
-            duplicate_pct: 0,
+            drop: 0.25,
+            corrupt: 0.25,
+            truncate: 0.25,
+            duplicate: 0.0,
         };
         let run = || {
-            let mut inj = FaultInjector::new(Vec::new(), cfg, 42);
+            let mut inj = FaultInjector::new(Vec::new(), cfg, 42).unwrap();
             for i in 0..50u8 {
                 inj.write_all(&[i + 1, 9, 9, 0]).unwrap();
             }
