@@ -5,7 +5,7 @@
 //! decoder rejects, and a slightly damaged frame is better than none. A missing end-of-image marker is
 //! still reported as truncation, which is what a short USB transfer looks like.
 
-use super::{CaptureError, Eye};
+use super::{reshape_eye, CaptureError, Eye};
 use crate::image::RgbImage;
 use std::io::Cursor;
 use zune_jpeg::zune_core::colorspace::ColorSpace;
@@ -59,7 +59,7 @@ impl Decoder {
         decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
         let mut reader = decoder.read_info().map_err(|e| png_error(e, eye, data.len()))?;
         let (width, height) = (reader.info().width, reader.info().height);
-        reshape(out, width, height, eye)?;
+        reshape_eye(out, eye, width, height)?;
         let (color, _) = reader.output_color_type();
         let channels = color.samples();
         if channels == 3 {
@@ -105,7 +105,7 @@ pub fn decode_jpeg(data: &[u8], eye: Eye, out: &mut RgbImage) -> Result<(), Capt
     let (width, height) = decoder
         .dimensions()
         .ok_or_else(|| corrupt(eye, "JPEG without a frame header"))?;
-    reshape(out, width as u32, height as u32, eye)?;
+    reshape_eye(out, eye, width as u32, height as u32)?;
     decoder
         .decode_into(out.as_raw_mut())
         .map_err(|e| jpeg_error(e, eye, data.len()))
@@ -115,16 +115,6 @@ pub fn decode_jpeg(data: &[u8], eye: Eye, out: &mut RgbImage) -> Result<(), Capt
 fn has_end_marker(data: &[u8]) -> bool {
     let end = data.iter().rposition(|&b| b != 0).map_or(0, |i| i + 1);
     data[..end].ends_with(&[0xFF, 0xD9])
-}
-
-fn reshape(out: &mut RgbImage, width: u32, height: u32, eye: Eye) -> Result<(), CaptureError> {
-    out.reshape(width, height)
-        .map_err(|_| CaptureError::FrameTooLarge {
-            eye,
-            width,
-            height,
-            capacity: out.capacity_pixels(),
-        })
 }
 
 fn corrupt(eye: Eye, detail: &str) -> CaptureError {

@@ -166,12 +166,6 @@ impl FrameSource for LatestFrame {
             Ok(())
         } else {
             out.copy_from(&self.front)
-                .map_err(|_| CaptureError::FrameTooLarge {
-                    eye: super::Eye::Left,
-                    width: self.front.left.width(),
-                    height: self.front.left.height(),
-                    capacity: out.capacity_pixels(),
-                })
         }
     }
 

@@ -49,12 +49,7 @@ impl FrameSource for MemorySource {
         }
         let index = (n % self.frames.len() as u64) as usize;
         let src = &self.frames[index];
-        out.copy_from(src).map_err(|_| CaptureError::FrameTooLarge {
-            eye: super::Eye::Left,
-            width: src.left.width(),
-            height: src.left.height(),
-            capacity: out.capacity_pixels(),
-        })?;
+        out.copy_from(src)?;
         out.timestamp_us = self.start_us + n * self.period_us;
         out.sequence = n;
         out.frame_index = index as u64;

@@ -16,7 +16,7 @@ pub mod spec;
 pub mod v4l;
 pub mod yuyv;
 
-use crate::image::{ImageError, RgbImage};
+use crate::image::RgbImage;
 use std::fmt;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -82,10 +82,11 @@ impl StereoFrame {
         Self::new(w, h)
     }
 
-    /// Copies `other` into this frame's existing buffers (no allocation).
-    pub fn copy_from(&mut self, other: &StereoFrame) -> Result<(), ImageError> {
-        copy_image(&mut self.left, &other.left)?;
-        copy_image(&mut self.right, &other.right)?;
+    /// Copies `other` into this frame's existing buffers (no allocation); `FrameTooLarge`,
+    /// naming the eye, when they cannot hold it.
+    pub fn copy_from(&mut self, other: &StereoFrame) -> Result<(), CaptureError> {
+        copy_image(&mut self.left, &other.left, Eye::Left)?;
+        copy_image(&mut self.right, &other.right, Eye::Right)?;
         self.timestamp_us = other.timestamp_us;
         self.skew_us = other.skew_us;
         self.sequence = other.sequence;
@@ -99,8 +100,21 @@ impl StereoFrame {
     }
 }
 
-fn copy_image(dst: &mut RgbImage, src: &RgbImage) -> Result<(), ImageError> {
-    dst.reshape(src.width(), src.height())?;
+/// Reshapes one eye's buffer for a `width`×`height` frame: the one place sources build
+/// `FrameTooLarge`.
+pub fn reshape_eye(image: &mut RgbImage, eye: Eye, width: u32, height: u32) -> Result<(), CaptureError> {
+    image
+        .reshape(width, height)
+        .map_err(|_| CaptureError::FrameTooLarge {
+            eye,
+            width,
+            height,
+            capacity: image.capacity_pixels(),
+        })
+}
+
+fn copy_image(dst: &mut RgbImage, src: &RgbImage, eye: Eye) -> Result<(), CaptureError> {
+    reshape_eye(dst, eye, src.width(), src.height())?;
     dst.as_raw_mut().copy_from_slice(src.as_raw());
     Ok(())
 }

@@ -11,7 +11,7 @@ use super::format::{RateOffer, SizeOffer, SizeRates};
 use super::pairing::{Pairer, PairingConfig, Step};
 use super::reconnect::Reconnect;
 use super::yuyv::yuyv_to_rgb;
-use super::{CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
+use super::{reshape_eye, CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
 use crate::backoff::Backoff;
 use crate::clock::monotonic_us;
 use std::io;
@@ -142,13 +142,7 @@ impl Camera {
             PixelFormat::Mjpeg => decode_jpeg(&raw.bytes, eye, out),
             PixelFormat::Yuyv => {
                 let (width, height) = (self.format.width, self.format.height);
-                out.reshape(width, height)
-                    .map_err(|_| CaptureError::FrameTooLarge {
-                        eye,
-                        width,
-                        height,
-                        capacity: out.capacity_pixels(),
-                    })?;
+                reshape_eye(out, eye, width, height)?;
                 yuyv_to_rgb(&raw.bytes, self.stride, out).ok_or(CaptureError::Truncated {
                     eye,
                     bytes: raw.bytes.len(),
