@@ -422,10 +422,10 @@ fn camera_from_file(c: &CameraFile, field: &str) -> Result<Camera, CalibError> {
                 cy_px,
                 xi,
                 RadialTangential {
-                    k1: k1,
-                    k2: k2,
-                    p1: p1,
-                    p2: p2,
+                    k1,
+                    k2,
+                    p1,
+                    p2,
                     k3: 0.0,
                 },
             )))
