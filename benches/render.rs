@@ -27,6 +27,8 @@ fn bench(c: &mut Criterion) {
             target: 7,
             glasses: true,
             form: Form::Head,
+            facing: None,
+            blink: 0.0,
         };
         let (scene, _) = stage.shot(&person).expect("visible head");
         group.bench_function(format!("left_eye_{w}x{h}"), |b| {

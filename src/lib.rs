@@ -7,18 +7,22 @@
 //! scenes with exact truth; [`eval`] scores gaze methods with the paper's metrics.
 
 pub mod alloc_count;
+pub mod backoff;
 pub mod bench;
 pub mod calib;
 pub mod capture;
 pub mod choice;
+pub mod clock;
 pub mod demo;
 pub mod error_chain;
 pub mod eval;
+pub mod fault;
 pub mod geometry;
 pub mod image;
 pub mod infer;
 pub mod link;
 pub mod pipeline;
 pub mod progress;
+pub mod rng;
 pub mod sim;
 pub mod vision;

@@ -1,8 +1,9 @@
 //! Image lists for the `calibrate` commands: glob patterns expanded in name order (left and right
 //! lists pair up by position), files decoded to grey, and one board detected per image.
 
-use super::flow::CalibrateError;
-use super::{BoardSpec, ChessboardDetector, CornerDetector, DetectError, GrayImage, ViewCorners};
+use super::{
+    BoardSpec, CalibrateError, ChessboardDetector, CornerDetector, DetectError, GrayImage, ViewCorners,
+};
 use crate::geometry::ImageSize;
 use crate::image::file::load;
 use crate::progress::Progress;

@@ -16,11 +16,16 @@ mod intrinsics;
 mod lm;
 mod mei_init;
 mod mono;
+mod options;
 pub mod overlay;
 mod plane;
+mod protocol;
+mod quality;
 mod report;
+mod stats;
 mod stereo;
 mod summary;
+pub mod user;
 mod zhang;
 
 pub use bearing::{bearing_agreement, BearingAgreement};
@@ -28,12 +33,14 @@ pub use board::{BoardSpec, ViewCorners};
 pub use check::{check, CheckReport, CheckView};
 pub use corner_set::{CornerPair, CornerSet};
 pub use corners::{BoardNormal, ChessboardDetector, CornerDetector, DetectError, GrayImage};
-pub use error::CalibSolveError;
+pub use error::{CalibSolveError, CalibrateError};
 pub use file::{CalibError, Calibration, RigCalibration, SCHEMA_VERSION};
 pub use intrinsics::CameraKind;
-pub use mono::{
-    calibrate_camera, CalibOptions, DroppedView, MonoCalibration, ParamEstimate, ViewFit, MIN_VIEWS,
-};
+pub use mono::{calibrate_camera, MonoCalibration, ViewFit, MIN_VIEWS};
+pub use options::CalibOptions;
 pub use plane::{fit_table_plane, TablePlaneFit};
+pub use protocol::default_head;
+pub use quality::{DroppedView, ParamEstimate};
 pub use stereo::{calibrate_stereo, StereoCalibration, StereoViewFit};
 pub use summary::Summary;
+pub use user::UserCalibration;

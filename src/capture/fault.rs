@@ -2,11 +2,14 @@
 //! misbehave the way cameras do — lost, late, repeated, damaged and truncated frames, unplugging —
 //! at configured rates and reproducibly from a seed, so the loop's handling of each is tested.
 
-use super::clock::{Clock, MonotonicClock};
 use super::{CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
+use crate::clock::{Clock, MonotonicClock};
+use crate::fault::{check_rates, InvalidRate};
+use crate::rng::SplitMix64;
 use std::path::PathBuf;
 
-/// Probabilities are per delivered pair (drop: per pair read from the inner source).
+/// Probabilities, each in [0, 1], are per delivered pair (drop: per pair read from the inner
+/// source); they are drawn independently.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FaultConfig {
     pub drop: f64,
@@ -63,38 +66,10 @@ pub struct FaultStats {
     pub disconnected_calls: u64,
 }
 
-/// SplitMix64: tiny, fast, and good enough for picking faults; our own so a seed means the same
-/// faults on every platform and crate version.
-#[derive(Debug, Clone)]
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn chance(&mut self, p: f64) -> bool {
-        self.unit() < p
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n.max(1) as u64) as usize
-    }
-}
-
 pub struct FaultInjector<S, C: Clock = MonotonicClock> {
     inner: S,
     config: FaultConfig,
-    rng: Rng,
+    rng: SplitMix64,
     clock: C,
     stats: FaultStats,
     down_for: u32,
@@ -103,38 +78,62 @@ pub struct FaultInjector<S, C: Clock = MonotonicClock> {
     repeat_due: bool,
 }
 
+impl FaultConfig {
+    fn check(&self) -> Result<(), InvalidRate> {
+        check_rates(&[
+            ("drop", self.drop),
+            ("delay", self.delay),
+            ("duplicate", self.duplicate),
+            ("corrupt", self.corrupt),
+            ("truncate", self.truncate),
+            ("disconnect", self.disconnect),
+        ])
+    }
+}
+
 impl<S: FrameSource> FaultInjector<S> {
-    pub fn new(inner: S, config: FaultConfig, seed: u64) -> Self {
+    /// The same seed and source always give the same faults; `InvalidRate` for a rate that is not
+    /// a probability.
+    pub fn new(inner: S, config: FaultConfig, seed: u64) -> Result<Self, InvalidRate> {
         Self::with_clock(inner, config, seed, MonotonicClock)
     }
 }
 
 impl<S: FrameSource, C: Clock> FaultInjector<S, C> {
-    pub fn with_clock(inner: S, config: FaultConfig, seed: u64, clock: C) -> Self {
+    pub fn with_clock(inner: S, config: FaultConfig, seed: u64, clock: C) -> Result<Self, InvalidRate> {
+        config.check()?;
         // the duplicate buffer is sized now so duplicating never allocates mid-stream
         let repeat = if config.duplicate > 0.0 {
             StereoFrame::for_source(&inner)
         } else {
             StereoFrame::new(0, 0)
         };
-        Self {
+        Ok(Self {
             inner,
             config,
-            rng: Rng(seed),
+            rng: SplitMix64::new(seed),
             clock,
             stats: FaultStats::default(),
             down_for: 0,
             repeat,
             repeat_due: false,
-        }
+        })
     }
 
     pub fn stats(&self) -> FaultStats {
         self.stats
     }
 
-    pub fn inner(&self) -> &S {
+    pub fn get_ref(&self) -> &S {
         &self.inner
+    }
+
+    pub fn get_mut(&mut self) -> &mut S {
+        &mut self.inner
+    }
+
+    pub fn into_inner(self) -> S {
+        self.inner
     }
 
     fn disconnected() -> CaptureError {
@@ -245,8 +244,8 @@ impl<S: FrameSource, C: Clock> FrameSource for FaultInjector<S, C> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::capture::clock::ManualClock;
     use crate::capture::memory::MemorySource;
+    use crate::clock::ManualClock;
 
     fn source() -> MemorySource {
         let mut frames = Vec::new();
@@ -261,7 +260,7 @@ mod tests {
 
     /// One line per call: what came out.
     fn trace(config: FaultConfig, seed: u64, calls: usize) -> Vec<String> {
-        let mut src = FaultInjector::with_clock(source(), config, seed, ManualClock::new(0));
+        let mut src = FaultInjector::with_clock(source(), config, seed, ManualClock::new(0)).unwrap();
         let mut out = StereoFrame::for_source(&src);
         (0..calls)
             .map(|_| match src.next_pair(&mut out) {
@@ -374,7 +373,7 @@ mod tests {
             ),
         ] {
             let clock = ManualClock::new(0);
-            let mut src = FaultInjector::with_clock(source(), config, 7, clock.clone());
+            let mut src = FaultInjector::with_clock(source(), config, 7, clock.clone()).unwrap();
             let mut out = StereoFrame::for_source(&src);
             let mut errors = 0u64;
             for _ in 0..n {
@@ -383,7 +382,7 @@ mod tests {
                 }
             }
             let s = src.stats();
-            let inner = src.inner().health().delivered;
+            let inner = src.get_ref().health().delivered;
             match name {
                 "drop" => {
                     assert_rate(s.dropped, inner, 0.2, name);
@@ -423,7 +422,7 @@ mod tests {
             c
         };
         // duplicate: the same pair, sequence and time, twice
-        let mut src = FaultInjector::new(source(), config(|c| c.duplicate = 1.0), 1);
+        let mut src = FaultInjector::new(source(), config(|c| c.duplicate = 1.0), 1).unwrap();
         src.next_pair(&mut out).unwrap();
         let first = out.clone();
         src.next_pair(&mut out).unwrap();
@@ -431,7 +430,7 @@ mod tests {
         src.next_pair(&mut out).unwrap();
         assert_eq!(out.sequence, 1);
         // corrupt: pixels change, metadata does not
-        let mut src = FaultInjector::new(source(), config(|c| c.corrupt = 1.0), 1);
+        let mut src = FaultInjector::new(source(), config(|c| c.corrupt = 1.0), 1).unwrap();
         src.next_pair(&mut out).unwrap();
         let mut clean = StereoFrame::new(8, 6);
         source().next_pair(&mut clean).unwrap();
@@ -446,14 +445,14 @@ mod tests {
             c.delay = 1.0;
             c.delay_mode = DelayMode::Timestamp;
         });
-        let mut src = FaultInjector::with_clock(source(), cfg, 1, clock.clone());
+        let mut src = FaultInjector::with_clock(source(), cfg, 1, clock.clone()).unwrap();
         src.next_pair(&mut out).unwrap();
         assert_eq!(
             (out.timestamp_us, clock.now_us()),
             (clean.timestamp_us + 50_000, 0)
         );
         // disconnect: k calls of Disconnected, then frames again, reported in health
-        let mut src = FaultInjector::new(source(), config(|c| c.disconnect_calls = 3), 1);
+        let mut src = FaultInjector::new(source(), config(|c| c.disconnect_calls = 3), 1).unwrap();
         src.config.disconnect = 1.0;
         for _ in 0..3 {
             let e = src.next_pair(&mut out).unwrap_err();
@@ -464,7 +463,7 @@ mod tests {
         assert_eq!(src.health().disconnects, 3);
         assert!(src.health().connected);
         // truncate: an error the loop skips
-        let mut src = FaultInjector::new(source(), config(|c| c.truncate = 1.0), 1);
+        let mut src = FaultInjector::new(source(), config(|c| c.truncate = 1.0), 1).unwrap();
         let e = src.next_pair(&mut out).unwrap_err();
         assert!(matches!(e, CaptureError::Truncated { .. }));
         assert_eq!(e.recovery(), crate::capture::Recovery::Skip);

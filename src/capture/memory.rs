@@ -1,8 +1,8 @@
 //! A source over frames held in memory: for tests and benchmarks of everything downstream of capture,
 //! with no decoding and no allocation per frame.
 
-use super::clock::monotonic_us;
 use super::{CaptureError, FrameSource, SourceHealth, StereoFrame};
+use crate::clock::monotonic_us;
 
 /// Cycles through its frames for ever (or `limit` pairs), copying each into the caller's buffers.
 /// Timestamps advance by the nominal period from a start time; nothing sleeps.
@@ -49,12 +49,7 @@ impl FrameSource for MemorySource {
         }
         let index = (n % self.frames.len() as u64) as usize;
         let src = &self.frames[index];
-        out.copy_from(src).map_err(|_| CaptureError::FrameTooLarge {
-            eye: super::Eye::Left,
-            width: src.left.width(),
-            height: src.left.height(),
-            capacity: out.capacity_pixels(),
-        })?;
+        out.copy_from(src)?;
         out.timestamp_us = self.start_us + n * self.period_us;
         out.sequence = n;
         out.frame_index = index as u64;

@@ -3,8 +3,6 @@
 //! [`super::pairing`]. Only compiled and partly tested here (no V4L2 in the build machine's kernel):
 //! opening, error mapping and everything pure is tested; streaming needs the robot.
 
-use super::backoff::Backoff;
-use super::clock::monotonic_us;
 use super::decode::decode_jpeg;
 use super::format::{
     check_applied, negotiate, FormatOffer, FormatRequest, Interval, Negotiated, PixelFormat,
@@ -13,7 +11,9 @@ use super::format::{RateOffer, SizeOffer, SizeRates};
 use super::pairing::{Pairer, PairingConfig, Step};
 use super::reconnect::Reconnect;
 use super::yuyv::yuyv_to_rgb;
-use super::{CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
+use super::{reshape_eye, CaptureError, Eye, FrameSource, SourceHealth, StereoFrame};
+use crate::backoff::Backoff;
+use crate::clock::monotonic_us;
 use std::io;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -142,13 +142,7 @@ impl Camera {
             PixelFormat::Mjpeg => decode_jpeg(&raw.bytes, eye, out),
             PixelFormat::Yuyv => {
                 let (width, height) = (self.format.width, self.format.height);
-                out.reshape(width, height)
-                    .map_err(|_| CaptureError::FrameTooLarge {
-                        eye,
-                        width,
-                        height,
-                        capacity: out.capacity_pixels(),
-                    })?;
+                reshape_eye(out, eye, width, height)?;
                 yuyv_to_rgb(&raw.bytes, self.stride, out).ok_or(CaptureError::Truncated {
                     eye,
                     bytes: raw.bytes.len(),

@@ -4,7 +4,7 @@ use super::one_of;
 use super::progress::Bar;
 use anyhow::Result;
 use nico_gaze::calib::flow::{self, BoardOptions, CalibrateCommand, Model};
-use nico_gaze::eval::user_calib::CorrectionKind;
+use nico_gaze::calib::user::CorrectionKind;
 use nico_gaze::eval::user_session::{record, UserInput};
 use nico_gaze::pipeline::Profile;
 use std::path::PathBuf;

@@ -15,7 +15,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let calib = Calibration::load(&args.calib)?;
-    let head = nico_gaze::demo::default_head(&calib);
+    let head = nico_gaze::calib::default_head(&calib);
     println!(
         "head at ({:.0}, {:.0}, {:.0}) mm in the left camera frame",
         head.x, head.y, head.z

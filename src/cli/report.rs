@@ -3,8 +3,8 @@
 
 use super::one_of;
 use anyhow::Result;
+use nico_gaze::calib::user::CorrectionKind;
 use nico_gaze::eval::commands::{run_report, ReportInput};
-use nico_gaze::eval::user_calib::CorrectionKind;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]

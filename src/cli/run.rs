@@ -3,13 +3,13 @@
 use super::pipeline_args::PipelineArgs;
 use anyhow::{Context, Result};
 use nico_gaze::calib::Calibration;
+use nico_gaze::calib::UserCalibration;
 use nico_gaze::capture::{
     latest::LatestFrame,
     spec::{parse_source, SourceSpec},
     FrameSource,
 };
 use nico_gaze::eval::replay_truth::TruthSummary;
-use nico_gaze::eval::user_calib::UserCalibration;
 use nico_gaze::link::spec::parse_sink;
 use nico_gaze::link::Recorder;
 use nico_gaze::pipeline::{runner, GazePipeline, ModelSet, Profile};

@@ -10,7 +10,7 @@ use super::synthetic::{gaussian_pair, SyntheticGaze};
 use super::EvalError;
 use crate::calib::Calibration;
 use crate::progress::Progress;
-use crate::sim::rng::SplitMix64;
+use crate::rng::SplitMix64;
 use nalgebra::{Point2, Point3, Vector3};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;

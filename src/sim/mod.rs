@@ -2,10 +2,11 @@
 //! camera models, with exact truth, for testing every stage without a robot.
 //!
 //! - [`raytable`]: per-pixel bearings of a camera, cached; [`scene`]: patches and the renderer;
-//!   [`texture`] and [`font`]: analytic checkerboards, the numbered display, photos.
+//!   [`texture`] and [`crate::image::font`]: analytic checkerboards, the numbered display, photos.
 //! - [`face`]: face photos; [`head`]: 3D heads from their face meshes, with eyes that turn and
 //!   lids that follow ([`mesh`]: triangle meshes; [`eyehead`]: the eye–head split of a gaze
-//!   shift); also flat photo head cards; [`stage`]: the NICO scene (table, display, person) and its truth
+//!   shift; [`protocol`]: the paper's protocol as motion); also flat photo head cards;
+//!   [`stage`]: the NICO scene (table, display, person) and its truth
 //!   ([`truth`]).
 //! - [`photometric`]: blur, vignetting, noise, gamma, JPEG; [`image`]: frames and files.
 //! - Writers with loaders: [`dataset`] (the paper's layout), [`calibset`] (stereo calibration
@@ -15,7 +16,6 @@ pub mod calibset;
 pub mod dataset;
 pub mod eyehead;
 pub mod face;
-pub mod font;
 pub mod head;
 pub mod image;
 pub mod mesh;
@@ -23,7 +23,6 @@ pub mod output;
 pub mod photometric;
 pub mod protocol;
 pub mod raytable;
-pub mod rng;
 pub mod scene;
 pub mod stage;
 pub mod stream;

@@ -3,7 +3,7 @@
 //! about 60 ms), the head following each gaze shift part of the way with a lag, a blink now and
 //! then, and now and then a glance at the robot. Seeded, so a stream is reproducible.
 
-use super::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// What the person looks at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
