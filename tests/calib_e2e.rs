@@ -298,6 +298,7 @@ fn plane_from_a_rendered_display_is_within_2_mm_and_a_tenth_of_a_degree() {
         fps: 10.0,
         glasses: false,
         form: Form::Card,
+        ..Default::default()
     };
     write_stream(&stage, &photo, &spec, &OutputSettings::default(), &dir).unwrap();
     let out = dir.join("with-plane.toml");

@@ -7,7 +7,7 @@ use nico_gaze::sim::{
     dataset::{write_dataset, DatasetIndex, DatasetSpec},
     face::FacePhoto,
     output::OutputSettings,
-    stage::{resized, Stage},
+    stage::{resized, Form, Stage},
     stream::{write_stream, StreamManifest, StreamSpec},
     SimError,
 };
@@ -31,8 +31,10 @@ fn dataset_has_the_papers_layout_and_truth() {
     let stage = small_stage();
     let photo = FacePhoto::load(&root().join("tests/data/obama.toml")).unwrap();
     let dir = temp("dataset");
+    // The flat card: its normal is the gaze (tests/sim_head.rs checks the 3D heads).
     let spec = DatasetSpec {
         sessions: 1,
+        form: Form::Card,
         ..Default::default()
     };
     let index = write_dataset(&stage, &[photo], &spec, &OutputSettings::default(), &dir).unwrap();

@@ -1,7 +1,7 @@
-//! `nico-gaze calibrate user` on the bundled stream: fixations on the cells the rendered person
-//! looks at (frames 0–7 target 11, 8–15 target 9, 16–23 target 16) give a correction that lowers
-//! the error on them, saved in a file `run --user-calib` loads.
-
+//! `nico-gaze calibrate user` on the bundled calibration stream (`data/replay-calib`: the
+//! rendered person looks at cells 1, 14 and 20 for 7 frames each, as a robot would ask): the
+//! fixations give a correction that lowers the error on them, saved in a file `run --user-calib`
+//! loads.
 mod common;
 
 use common::repo;
@@ -14,13 +14,13 @@ fn recorded_fixations_fit_a_correction_that_reduces_their_error() {
     let out = std::env::temp_dir().join(format!("nico-gaze-user-{}.toml", std::process::id()));
     let args = UserInput {
         calib: repo().join("calib/example-nico.toml"),
-        source: format!("replay:{}", repo().join("data/replay").display()),
+        source: format!("replay:{}", repo().join("data/replay-calib").display()),
         models: repo().join("models"),
         profile: Profile::Light,
-        cells: vec![11, 9, 16],
+        cells: vec![1, 14, 20],
         frames_per_cell: 5,
         settle_frames: 2,
-        participant: "card".into(),
+        participant: "obama".into(),
         kind: CorrectionKind::Offset,
         out: out.clone(),
     };

@@ -36,7 +36,7 @@ pub trait FrameSource {
 
     /// Whether frame timestamps are real capture times on the monotonic clock. An unpaced replay
     /// stamps frames on its own virtual timeline (frame k at start + k / fps), on which a
-    /// frame's age says nothing: the live loop then measures latency from receipt.
+    /// frame's age says nothing: the live loop then applies no freshness bound.
     fn is_live(&self) -> bool {
         true
     }

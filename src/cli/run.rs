@@ -111,9 +111,9 @@ pub fn run(args: Args) -> Result<()> {
     });
     let mut sink = Recorder::new(sink.sink, capacity);
     let mut stats = runner::run(&mut pipeline, source.as_mut(), &mut sink, &stop, options)?;
-    eprintln!("final: {}", stats.line());
     if let Some(manifest) = truth {
         eprintln!("truth: {}", TruthSummary::new(&manifest, &grid, sink.gaze()));
     }
+    eprintln!("final: {}", stats.line());
     Ok(())
 }

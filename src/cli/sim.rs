@@ -68,6 +68,12 @@ enum Command {
         /// How the person is rendered: `head` (3D head, eyes on the target) or `card` (flat photo).
         #[arg(long, value_parser = one_of::<Form>(Form::NAMES), default_value_t = Form::Head)]
         form: Form,
+        /// Cells looked at first, in order (a calibration routine), e.g. 11,9,16; then the free protocol.
+        #[arg(long, value_delimiter = ',')]
+        script: Vec<u8>,
+        /// Seconds per scripted cell.
+        #[arg(long, default_value_t = 1.0)]
+        script_fixation_s: f64,
     },
 }
 
@@ -222,6 +228,8 @@ fn report(command: &Command) -> Result<String> {
             fps,
             glasses,
             form,
+            script,
+            script_fixation_s,
         } => {
             let stage = Stage::new(&Calibration::load(&common.calib)?, common.size())?;
             let photo = FacePhoto::load(photo)?;
@@ -230,6 +238,8 @@ fn report(command: &Command) -> Result<String> {
                 fps: *fps,
                 glasses: *glasses,
                 form: *form,
+                script: script.clone(),
+                script_fixation_s: *script_fixation_s,
             };
             let manifest = write_stream(&stage, &photo, &spec, &common.settings(), &common.out)?;
             Ok(format!(

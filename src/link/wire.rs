@@ -35,7 +35,9 @@ pub enum WireError {
     WrongLength { kind: u8, len: usize, expected: usize },
     #[error("cell {0} outside 0..=20")]
     CellOutOfRange(u8),
-    #[error("frame exceeds the {max}-byte maximum", max = crate::link::MAX_PAYLOAD_LEN)]
+    /// (The limit, `link::MAX_PAYLOAD_LEN`, follows from the message kinds, which build on this
+    /// module: naming it here would make the modules import each other.)
+    #[error("frame is longer than any message of the protocol (docs/PROTOCOL.md)")]
     Overlong,
     #[error("malformed COBS encoding")]
     Cobs,

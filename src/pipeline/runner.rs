@@ -243,14 +243,13 @@ fn run_on_workers(
             Ok(()) => {
                 heartbeat.on_pair();
                 let received = monotonic_us();
-                let age = match live {
-                    true => age_at_receipt(frame.timestamp_us, received),
-                    false => 0,
-                };
+                let age = age_at_receipt(frame.timestamp_us, received);
                 let outcome = pipeline.process(&frame.left, &frame.right, frame.timestamp_us)?;
                 count_outcome(&mut stats, &outcome);
                 let latency = age + monotonic_us().saturating_sub(received);
-                if latency > max_age_us {
+                // The freshness bound is about real time: a frame from an unpaced replay, stamped
+                // on its own virtual timeline, is never too old.
+                if live && latency > max_age_us {
                     stats.stale += 1;
                     tracing::debug!(latency_us = latency, "stale result dropped");
                 } else {

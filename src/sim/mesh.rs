@@ -36,12 +36,17 @@ impl Aabb {
     fn entry(&self, o: &[f32; 3], inv_d: &[f32; 3], t_max: f32) -> Option<f32> {
         let (mut t0, mut t1) = (0.0f32, t_max);
         for k in 0..3 {
+            if inv_d[k].is_infinite() {
+                // A ray parallel to the slab: inside it for every t, or never.
+                if o[k] < self.min[k] || o[k] > self.max[k] {
+                    return None;
+                }
+                continue;
+            }
             let a = (self.min[k] - o[k]) * inv_d[k];
             let b = (self.max[k] - o[k]) * inv_d[k];
-            let (near, far) = if a < b { (a, b) } else { (b, a) };
-            // NaN (a ray in the slab's plane) leaves the bounds unchanged.
-            t0 = if near > t0 { near } else { t0 };
-            t1 = if far < t1 { far } else { t1 };
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
             if t0 > t1 {
                 return None;
             }
@@ -249,11 +254,11 @@ mod tests {
                 let want = (0..mesh.triangles.len() as u32)
                     .filter_map(|t| mesh.triangle_hit(t, &[0.0; 3], &d, f32::MAX))
                     .min_by(|a, b| a.t.total_cmp(&b.t));
-                assert_eq!(
-                    got.map(|h| h.triangle),
-                    want.map(|h| h.triangle),
-                    "ray ({i}, {j})"
-                );
+                // A ray through a shared edge hits both triangles at the same t: compare t.
+                match (got, want) {
+                    (Some(g), Some(w)) => assert!((g.t - w.t).abs() < 1e-4, "ray ({i}, {j}): {g:?} vs {w:?}"),
+                    (g, w) => assert_eq!(g.is_some(), w.is_some(), "ray ({i}, {j})"),
+                }
                 rays += got.is_some() as u32;
             }
         }

@@ -77,6 +77,22 @@ impl Protocol {
         Self { fixations, blinks_s }
     }
 
+    /// The same protocol after a scripted start: `cells` in order, `fixation_s` each (a
+    /// calibration routine), the free fixations shifted behind it.
+    pub fn after_script(mut self, cells: &[u8], fixation_s: f64) -> Self {
+        let lead = cells.len() as f64 * fixation_s;
+        for f in &mut self.fixations {
+            f.start_s += lead;
+        }
+        let script = cells.iter().enumerate().map(|(k, &c)| Fixation {
+            look: Look::Cell(c),
+            start_s: k as f64 * fixation_s,
+            duration_s: fixation_s,
+        });
+        self.fixations.splice(0..0, script);
+        self
+    }
+
     /// The fixation at time `t` (the last one past the end).
     pub fn at(&self, t: f64) -> Option<&Fixation> {
         self.fixations
@@ -141,6 +157,10 @@ mod tests {
             p.blinks_s.len()
         );
         assert_eq!(p, Protocol::new(7, 60.0, 20), "seeded");
+        let scripted = p.clone().after_script(&[11, 9], 1.5);
+        assert_eq!(scripted.at(0.2).unwrap().look, Look::Cell(11));
+        assert_eq!(scripted.at(1.6).unwrap().look, Look::Cell(9));
+        assert_eq!(scripted.at(3.0 + 1e-9).unwrap().look, p.fixations[0].look);
         assert_ne!(p, Protocol::new(8, 60.0, 20));
     }
 

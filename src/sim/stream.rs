@@ -20,12 +20,16 @@ use std::path::Path;
 
 pub const STREAM_SCHEMA: u32 = 1;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StreamSpec {
     pub frames: u32,
     pub fps: f64,
     pub glasses: bool,
     pub form: Form,
+    /// Cells the person looks at first, in order, each for `script_fixation_s` (a calibration
+    /// routine: the robot names a cell, the person looks at it); then the free protocol.
+    pub script: Vec<u8>,
+    pub script_fixation_s: f64,
 }
 
 impl Default for StreamSpec {
@@ -35,6 +39,8 @@ impl Default for StreamSpec {
             fps: 10.0,
             glasses: false,
             form: Form::Head,
+            script: Vec::new(),
+            script_fixation_s: 1.0,
         }
     }
 }
@@ -113,7 +119,15 @@ pub fn write_stream(
         image_size: [size.width, size.height],
         frames: Vec::with_capacity(spec.frames as usize),
     };
-    let protocol = Protocol::new(out.seed, spec.frames as f64 / spec.fps, targets as u8);
+    if spec.script.iter().any(|&c| c == 0 || c as u64 > targets)
+        || !(spec.script_fixation_s.is_finite() && spec.script_fixation_s > 0.0)
+    {
+        return Err(SimError::Invalid(format!(
+            "a scripted cell must be 1..={targets} and its fixation time > 0 s"
+        )));
+    }
+    let protocol = Protocol::new(out.seed, spec.frames as f64 / spec.fps, targets as u8)
+        .after_script(&spec.script, spec.script_fixation_s);
     let mut facing: Option<Vector3<f64>> = None;
     for index in 0..spec.frames {
         let t = index as f64 / spec.fps;
