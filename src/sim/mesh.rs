@@ -26,10 +26,8 @@ impl Aabb {
     };
 
     fn grow(&mut self, p: &[f32; 3]) {
-        for k in 0..3 {
-            self.min[k] = self.min[k].min(p[k]);
-            self.max[k] = self.max[k].max(p[k]);
-        }
+        self.min = std::array::from_fn(|k| self.min[k].min(p[k]));
+        self.max = std::array::from_fn(|k| self.max[k].max(p[k]));
     }
 
     /// Entry distance of the ray into the box (slab test), if it enters before `t_max`.
