@@ -118,6 +118,12 @@ fn estimate(
         .map(|g| head_yaw_pitch(&(world_from_head.rotation.inverse() * g.direction.into_inner()))))
 }
 
+/// World ← head for a head at `head` facing the robot's eyes, upright.
+fn facing_the_robot(stage: &Stage, head: &Point3<f64>) -> Result<Pose, SimError> {
+    world_from_head(head, &(stage.robot_point() - head), &stage.up())
+        .ok_or_else(|| SimError::Invalid("the head cannot face the robot upright".into()))
+}
+
 /// The head at `head` facing the robot; eyes turned to each (yaw, pitch) in `eye_angles`
 /// (head frame, degrees), fixating 2 m away.
 pub fn eyes_only(
@@ -127,9 +133,7 @@ pub fn eyes_only(
     head: &Point3<f64>,
     eye_angles: &[[f64; 2]],
 ) -> Result<Vec<SweepSample>, SweepError> {
-    let facing = stage.robot_point() - head;
-    let pose = world_from_head(head, &facing, &stage.up())
-        .ok_or_else(|| SimError::Invalid("the head cannot face the robot upright".into()))?;
+    let pose = facing_the_robot(stage, head)?;
     eye_angles
         .iter()
         .map(|&[yaw, pitch]| {
@@ -155,9 +159,7 @@ pub fn head_only(
     target: &Point3<f64>,
     head_angles: &[[f64; 2]],
 ) -> Result<Vec<SweepSample>, SweepError> {
-    let facing = stage.robot_point() - head;
-    let rest = world_from_head(head, &facing, &stage.up())
-        .ok_or_else(|| SimError::Invalid("the head cannot face the robot upright".into()))?;
+    let rest = facing_the_robot(stage, head)?;
     head_angles
         .iter()
         .map(|&[yaw, pitch]| {

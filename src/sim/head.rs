@@ -24,6 +24,7 @@
 //!   the iris moves, as on a real cornea.
 
 use super::mesh::{cross, dot, sub, TriangleMesh};
+use super::output::read_json;
 use super::texture::{Glasses, Photo, Rgb};
 use super::SimError;
 use crate::geometry::Pose;
@@ -97,18 +98,10 @@ impl FaceScan {
     pub fn iris_centres_px(&self) -> [[f64; 2]; 2] {
         [self.iris.image_left.centre, self.iris.image_right.centre]
     }
-}
 
-impl FaceScan {
+    /// Reads and checks the file: 468 finite points and finite iris centres.
     pub fn load(path: &Path) -> Result<Self, SimError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        let scan: Self = serde_json::from_str(&text).map_err(|e| SimError::Parse {
-            path: path.to_owned(),
-            message: e.to_string(),
-        })?;
+        let scan: Self = read_json(path)?;
         let finite = scan.landmarks_px.iter().flatten().all(|v| v.is_finite())
             && scan.iris_centres_px().iter().flatten().all(|v| v.is_finite());
         if scan.landmarks_px.len() != LANDMARKS || !finite {
