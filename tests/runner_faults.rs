@@ -194,6 +194,20 @@ fn stop_ends_the_run_after_the_current_frame() {
 }
 
 #[test]
+fn frames_of_another_size_than_the_calibration_are_refused() {
+    let mut p = patient_pipeline();
+    let stop = AtomicBool::new(false);
+    let mut source = MemorySource::new(vec![nico_gaze::capture::StereoFrame::new(640, 360)], 30.0);
+    let mut sink = Recorder::default();
+    let Err(err) = run(&mut p, &mut source, &mut sink, &stop, RunOptions::default()) else {
+        panic!("a 640×360 source ran against a 1280×720 calibration");
+    };
+    let text = err.to_string();
+    assert!(text.contains("640×360") && text.contains("1280×720"), "{text}");
+    assert!(sink.messages.is_empty(), "nothing is sent");
+}
+
+#[test]
 fn missing_models_refuse_to_start_naming_the_file() {
     let config = PipelineConfig {
         models_dir: "/nonexistent/models".into(),

@@ -89,6 +89,11 @@ pub enum RunError {
     Source(#[source] CaptureError),
     #[error("inference failed")]
     Infer(#[from] InferError),
+    #[error(
+        "the frames are {}×{} px but the calibration is for {}×{} px: calibrate this camera mode, or capture at the calibrated size",
+        frames[0], frames[1], calibrated[0], calibrated[1]
+    )]
+    ImageSize { frames: [u32; 2], calibrated: [u32; 2] },
 }
 
 /// Age of a frame when it was received: its timestamp is on the monotonic clock for cameras and
@@ -218,6 +223,19 @@ pub fn run(
     stop: &AtomicBool,
     options: RunOptions,
 ) -> Result<RunStats, RunError> {
+    // Pixels of another size than the calibration's would be read through the wrong camera
+    // model: every ray, head point and cell would be wrong without any error.
+    let rig = &pipeline.calibration().rig;
+    let (w, h) = source.dimensions();
+    for camera in [&rig.left, &rig.right] {
+        let size = camera.image_size();
+        if (w, h) != (size.width, size.height) {
+            return Err(RunError::ImageSize {
+                frames: [w, h],
+                calibrated: [size.width, size.height],
+            });
+        }
+    }
     pipeline.with_workers(|pipeline| run_on_workers(pipeline, source, sink, stop, options))
 }
 
