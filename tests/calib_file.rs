@@ -135,7 +135,7 @@ fn each_invalid_field_is_named() {
         ),
         (
             edit("table.grid", "inner_rows = 4", "inner_rows = 1"),
-            "table.grid",
+            "table.grid.inner_rows",
         ),
         (example_text().replace("schema = 1", "schema = 7"), "schema"),
     ];
@@ -148,6 +148,44 @@ fn each_invalid_field_is_named() {
         "translation_mm = [0.0, 0.0, 0.0]",
     );
     assert_eq!(invalid_field(&zero_baseline), "right_from_left.translation_mm");
+}
+
+/// Issue #14: well-formed but huge grid numbers overflowed the cell numbering (`calib show` panicked
+/// on 65535×65535 inner corners, and on 4294967295 columns); they are refused at load, naming the
+/// field and the range, as are grids with more targets than the wire's cells and absurd squares.
+#[test]
+fn huge_grids_are_refused_naming_the_field_and_range() {
+    let grid = |cols: &str, rows: &str, square: &str| {
+        edit(
+            "table.grid",
+            "inner_cols = 7\ninner_rows = 4\nsquare_mm = 42.0",
+            &format!("inner_cols = {cols}\ninner_rows = {rows}\nsquare_mm = {square}"),
+        )
+    };
+    let cases = [
+        (grid("65535", "65535", "42.0"), "table.grid.inner_cols", "2..=64"),
+        (grid("4294967295", "4", "42.0"), "table.grid.inner_cols", "2..=64"),
+        (grid("7", "4294967295", "42.0"), "table.grid.inner_rows", "2..=64"),
+        (grid("65", "4", "42.0"), "table.grid.inner_cols", "2..=64"),
+        // 9×5 squares: 22 targets, more than the wire's 20 cells.
+        (grid("8", "4", "42.0"), "table.grid", "1..=20"),
+        (grid("64", "64", "42.0"), "table.grid", "1..=20"),
+        (grid("7", "4", "1e308"), "table.grid.square_mm", "(0, 1000]"),
+        (grid("7", "4", "nan"), "table.grid.square_mm", "(0, 1000]"),
+        (grid("7", "4", "-42.0"), "table.grid.square_mm", "(0, 1000]"),
+    ];
+    for (text, field, range) in cases {
+        match Calibration::from_toml(&text) {
+            Err(CalibError::Invalid { field: f, reason }) => {
+                assert_eq!(f, field, "{reason}");
+                assert!(reason.contains(range), "{field}: {reason}");
+            }
+            other => panic!("expected {field} to be refused, got {other:?}"),
+        }
+    }
+    // The paper's grid (20 targets) and a small one still load.
+    assert!(Calibration::from_toml(&grid("7", "4", "42.0")).is_ok());
+    assert!(Calibration::from_toml(&grid("2", "2", "1000")).is_ok());
 }
 
 #[test]

@@ -7,6 +7,7 @@ use crate::geometry::{
     table::{GridLayout, TablePlane},
     Camera, ImageSize, Mei, Pinhole, RadialTangential,
 };
+use crate::link::MAX_CELL;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -277,21 +278,7 @@ impl RigCalibration {
 fn table_from_file(file: &TableFile) -> Result<(TablePlane, GridLayout), CalibError> {
     let camera_from_table = pose_from_file(&file.camera_from_table, "table.camera_from_table")?;
     let grid = file.grid;
-    if grid.inner_cols < 2 || grid.inner_rows < 2 {
-        return Err(invalid(
-            "table.grid",
-            "a checkerboard needs at least 2×2 inner corners",
-        ));
-    }
-    if !(grid.square_mm.is_finite() && grid.square_mm > 0.0) {
-        return Err(invalid("table.grid.square_mm", "must be a positive length in mm"));
-    }
-    if grid.target_count() > u8::MAX as usize {
-        return Err(invalid(
-            "table.grid",
-            "more than 255 target squares cannot be numbered in one byte",
-        ));
-    }
+    check_grid(&grid)?;
     let table = TablePlane { camera_from_table };
     if table.distance_mm() < 1.0 {
         return Err(invalid(
@@ -300,6 +287,51 @@ fn table_from_file(file: &TableFile) -> Result<(TablePlane, GridLayout), CalibEr
         ));
     }
     Ok((table, grid))
+}
+
+/// Inner corners per side a table grid may have: a checkerboard needs 2, and no display the
+/// runtime numbers has more than this many.
+pub const GRID_INNER_CORNERS: std::ops::RangeInclusive<u32> = 2..=64;
+/// Squares larger than this (mm) are not a table display.
+pub const MAX_SQUARE_MM: f64 = 1000.0;
+
+/// The grid's numbers are checked before anything multiplies them: corner counts in
+/// [`GRID_INNER_CORNERS`], targets numbered within the wire's cells 1..=[`MAX_CELL`], squares in
+/// (0, [`MAX_SQUARE_MM`]] mm.
+fn check_grid(grid: &GridLayout) -> Result<(), CalibError> {
+    for (name, value) in [("inner_cols", grid.inner_cols), ("inner_rows", grid.inner_rows)] {
+        if !GRID_INNER_CORNERS.contains(&value) {
+            return Err(invalid(
+                format!("table.grid.{name}"),
+                format!(
+                    "must lie in {}..={} inner corners, got {value}",
+                    GRID_INNER_CORNERS.start(),
+                    GRID_INNER_CORNERS.end()
+                ),
+            ));
+        }
+    }
+    if !(grid.square_mm.is_finite() && grid.square_mm > 0.0 && grid.square_mm <= MAX_SQUARE_MM) {
+        return Err(invalid(
+            "table.grid.square_mm",
+            format!(
+                "must be a length in (0, {MAX_SQUARE_MM}] mm, got {}",
+                grid.square_mm
+            ),
+        ));
+    }
+    let targets = grid.target_count();
+    if targets > usize::from(MAX_CELL) {
+        return Err(invalid(
+            "table.grid",
+            format!(
+                "{}×{} inner corners make {targets} target squares; the wire numbers cells \
+                 1..={MAX_CELL}",
+                grid.inner_cols, grid.inner_rows
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn check_finite(field: &str, name: &str, value: f64) -> Result<(), CalibError> {
