@@ -16,7 +16,25 @@ pub enum ConfigError {
     },
     #[error("pipeline settings {path}: {message}")]
     Invalid { path: PathBuf, message: String },
+    #[error("pipeline settings {path}: `{field}` {reason}")]
+    OutOfRange {
+        path: PathBuf,
+        field: &'static str,
+        reason: String,
+    },
 }
+
+/// A setting outside the range the pipeline can use: the field and the allowed range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("`{field}` {reason}")]
+pub struct InvalidSetting {
+    pub field: &'static str,
+    pub reason: String,
+}
+
+/// The longest time setting (ms) accepted: a minute of dwell or of frame age is far beyond any
+/// use, and keeps every µs conversion far from overflow.
+pub const MAX_SETTING_MS: u64 = 60_000;
 
 /// Which gaze network runs: the accurate ETH-XGaze face model or the light MPIIGaze eye model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -131,7 +149,78 @@ impl PipelineConfig {
                 message: "workers must be at least 1".into(),
             });
         }
+        config
+            .validate()
+            .map_err(|InvalidSetting { field, reason }| ConfigError::OutOfRange {
+                path: path.to_owned(),
+                field,
+                reason,
+            })?;
         Ok(config)
+    }
+
+    /// Checks every numeric setting against the range the pipeline can use, naming the first
+    /// field outside it (NaN and infinities included).
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let ms = |field: &'static str, value: u64, min: u64| {
+            if (min..=MAX_SETTING_MS).contains(&value) {
+                Ok(())
+            } else {
+                Err(InvalidSetting {
+                    field,
+                    reason: format!("must lie in {min}..={MAX_SETTING_MS} ms, got {value}"),
+                })
+            }
+        };
+        ms("max_age_ms", self.max_age_ms, 1)?;
+        ms("fixation_ms", self.fixation_ms, 0)?;
+        // (field, value, lowest allowed, whether the lowest is allowed, highest allowed, unit)
+        let floats: [(&'static str, f64, f64, bool, f64, &str); 5] = [
+            ("max_epipolar_deg", self.max_epipolar_deg, 0.0, false, 90.0, "°"),
+            (
+                "max_triangulation_px",
+                self.max_triangulation_px,
+                0.0,
+                false,
+                10_000.0,
+                " px",
+            ),
+            (
+                "robot_radius_mm",
+                self.robot_radius_mm,
+                0.0,
+                true,
+                10_000.0,
+                " mm",
+            ),
+            (
+                "smoothing_min_cutoff_hz",
+                self.smoothing_min_cutoff_hz,
+                0.0,
+                false,
+                1000.0,
+                " Hz",
+            ),
+            ("smoothing_beta", self.smoothing_beta, 0.0, true, 1000.0, ""),
+        ];
+        for (field, value, low, low_included, high, unit) in floats {
+            let above_low = if low_included { value >= low } else { value > low };
+            if !(value.is_finite() && above_low && value <= high) {
+                let open = if low_included { '[' } else { '(' };
+                return Err(InvalidSetting {
+                    field,
+                    reason: format!("must be a finite number in {open}{low}, {high}]{unit}, got {value}"),
+                });
+            }
+        }
+        let max_window = super::temporal::MAX_MEDIAN_WINDOW;
+        if !(1..=max_window).contains(&self.median_window) {
+            return Err(InvalidSetting {
+                field: "median_window",
+                reason: format!("must lie in 1..={max_window} samples, got {}", self.median_window),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -169,9 +258,66 @@ mod tests {
             .to_string()
             .contains("workers"));
         let missing = Path::new("/nonexistent/pipeline.toml");
+        assert!(PipelineConfig::default().validate().is_ok());
         assert!(matches!(
             PipelineConfig::load(missing),
             Err(ConfigError::Read { .. })
         ));
+    }
+
+    /// Issue #14: `fixation_ms`/`max_age_ms` near u64::MAX overflowed the µs conversion, and NaN
+    /// or negative float settings went straight into the filters; each is refused at load, naming
+    /// the field and its range.
+    #[test]
+    fn out_of_range_settings_name_the_field_and_range() {
+        let cases = [
+            ("fixation_ms = 9223372036854775807", "fixation_ms", "0..=60000 ms"),
+            ("max_age_ms = 9223372036854775807", "max_age_ms", "1..=60000 ms"),
+            ("max_age_ms = 18446744073709551615", "max_age_ms", "1..=60000 ms"),
+            ("max_age_ms = 0", "max_age_ms", "1..=60000 ms"),
+            ("fixation_ms = 60001", "fixation_ms", "0..=60000 ms"),
+            ("max_epipolar_deg = nan", "max_epipolar_deg", "(0, 90]"),
+            ("max_epipolar_deg = -1.0", "max_epipolar_deg", "(0, 90]"),
+            ("max_triangulation_px = inf", "max_triangulation_px", "(0, 10000]"),
+            ("max_triangulation_px = 0.0", "max_triangulation_px", "(0, 10000]"),
+            ("robot_radius_mm = -5.0", "robot_radius_mm", "[0, 10000]"),
+            (
+                "smoothing_min_cutoff_hz = nan",
+                "smoothing_min_cutoff_hz",
+                "(0, 1000]",
+            ),
+            (
+                "smoothing_min_cutoff_hz = -1.0",
+                "smoothing_min_cutoff_hz",
+                "(0, 1000]",
+            ),
+            ("smoothing_beta = -0.5", "smoothing_beta", "[0, 1000]"),
+            ("smoothing_beta = nan", "smoothing_beta", "[0, 1000]"),
+            ("median_window = 0", "median_window", "1..=15"),
+            ("median_window = 16", "median_window", "1..=15"),
+        ];
+        for (i, (line, field, range)) in cases.into_iter().enumerate() {
+            let path = write(&format!("range-{i}"), &format!("{line}\n"));
+            match PipelineConfig::load(&path) {
+                Err(err @ ConfigError::OutOfRange { field: f, .. }) => {
+                    assert_eq!(f, field, "{line}");
+                    let message = err.to_string();
+                    assert!(
+                        message.contains(field) && message.contains(range),
+                        "{line}: {message}"
+                    );
+                }
+                other => panic!("{line}: expected {field} out of range, got {other:?}"),
+            }
+        }
+        for line in [
+            "fixation_ms = 60000",
+            "max_age_ms = 60000",
+            "fixation_ms = 0",
+            "smoothing_beta = 0.0",
+        ] {
+            let path = write("range-ok", &format!("{line}\n"));
+            assert!(PipelineConfig::load(&path).is_ok(), "{line}");
+        }
     }
 }

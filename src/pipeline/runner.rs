@@ -234,7 +234,7 @@ fn run_on_workers(
         started_us: monotonic_us(),
         ..RunStats::default()
     };
-    let max_age_us = pipeline.config().max_age_ms * 1000;
+    let max_age_us = pipeline.config().max_age_ms.saturating_mul(1000);
     let mut gaze_seq = 0u32;
     let mut heartbeat = Heartbeat::new(options.status_every, stats.started_us);
     let live = source.is_live();

@@ -151,7 +151,7 @@ pub struct FixationDetector {
 impl FixationDetector {
     pub fn new(dwell_ms: u64) -> Self {
         Self {
-            dwell_us: dwell_ms * 1000,
+            dwell_us: dwell_ms.saturating_mul(1000),
             current: None,
         }
     }
