@@ -39,7 +39,34 @@ pub struct SsdOptions {
 
 /// Anchor centres (normalised to the input tensor) in MediaPipe's order: layer group, row,
 /// column, anchor. With `fixed_anchor_size` only the centres matter.
+/// Refuses options no anchor grid can be built from (a stride of 0 divided by zero), naming the
+/// `[decoder]` field and its range.
+fn check_options(o: &SsdOptions) -> Result<(), String> {
+    for (name, size) in [
+        ("input_size_width", o.input_size_width),
+        ("input_size_height", o.input_size_height),
+    ] {
+        if !(1..=MAX_INPUT_SIZE).contains(&size) {
+            return Err(format!(
+                "[decoder] {name} must lie in 1..={MAX_INPUT_SIZE} px, got {size}"
+            ));
+        }
+    }
+    let max_stride = o.input_size_width.min(o.input_size_height);
+    if o.strides.is_empty() || o.strides.iter().any(|s| !(1..=max_stride).contains(s)) {
+        return Err(format!(
+            "[decoder] strides must be non-empty, each in 1..={max_stride} (the input size), got {:?}",
+            o.strides
+        ));
+    }
+    Ok(())
+}
+
+/// Largest input side (px) a BlazeFace spec may declare.
+const MAX_INPUT_SIZE: u32 = 4096;
+
 pub fn anchors(o: &SsdOptions) -> Result<heapless::Vec<Point2<f32>, MAX_ANCHORS>, String> {
+    check_options(o)?;
     let mut out = heapless::Vec::new();
     let mut layer = 0;
     while layer < o.strides.len() {
@@ -256,5 +283,47 @@ pub fn letterbox(image: &RgbImage) -> Roi {
         width: side,
         height: side,
         rotation: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::infer::ModelSpec;
+    use std::path::Path;
+
+    fn options(model: &str) -> SsdOptions {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("models/{model}.toml"));
+        ModelSpec::load(&path).unwrap().decoder_as().unwrap()
+    }
+
+    #[test]
+    fn the_shipped_specs_give_their_anchor_counts() {
+        for model in ["blazeface_short_128", "blazeface_full_192"] {
+            let o = options(model);
+            assert_eq!(anchors(&o).unwrap().len(), o.num_boxes, "{model}");
+        }
+    }
+
+    /// Issue #14: `strides = [0]` divided by zero building the anchors; it is refused, naming the
+    /// field and its range, as are empty strides, strides past the input and a zero input size.
+    #[test]
+    fn zero_or_oversized_strides_are_refused_naming_the_field() {
+        for strides in [vec![0], vec![], vec![8, 0], vec![129]] {
+            let mut o = options("blazeface_short_128");
+            o.strides = strides.clone();
+            let err = anchors(&o).unwrap_err();
+            assert!(
+                err.contains("strides") && err.contains("1..=128"),
+                "{strides:?}: {err}"
+            );
+        }
+        let mut o = options("blazeface_short_128");
+        o.input_size_height = 0;
+        let err = anchors(&o).unwrap_err();
+        assert!(
+            err.contains("input_size_height") && err.contains("1..=4096"),
+            "{err}"
+        );
     }
 }
