@@ -78,7 +78,9 @@ impl<C: Clock> ReplaySource<C> {
             next: 0,
             realtime: config.fps.is_some(),
             looping: config.looping,
-            period_us: duration_us(Duration::from_secs_f64(1.0 / fps)),
+            // A rate outside what `parse_fps` accepts (a config built in code) must not panic in
+            // `Duration`: the slowest representable period stands in.
+            period_us: Duration::try_from_secs_f64(1.0 / fps).map_or(u64::MAX, duration_us),
             start_us: clock.now_us(),
             clock,
             decoder: Decoder::new(),
@@ -186,7 +188,10 @@ pub fn image_dimensions(data: &[u8]) -> Option<(u32, u32)> {
 fn stream_fps(dir: &Path) -> Option<f64> {
     let text = std::fs::read_to_string(dir.join("stream.json")).ok()?;
     let value: serde_json::Value = serde_json::from_str(&text).ok()?;
-    value.get("fps")?.as_f64().filter(|f| f.is_finite() && *f > 0.0)
+    value
+        .get("fps")?
+        .as_f64()
+        .filter(|f| super::spec::FPS_RANGE.contains(f))
 }
 
 /// All pairs under `dir`, in natural order of their paths, and the count of files without a partner.

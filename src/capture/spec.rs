@@ -15,6 +15,10 @@ pub const DEFAULT_REQUEST: FormatRequest = FormatRequest {
     format: None,
 };
 
+/// Frame rates a source may be asked for (frames per second); the same range bounds
+/// `bench pipeline --rate`.
+pub const FPS_RANGE: std::ops::RangeInclusive<f64> = 0.1..=1000.0;
+
 #[derive(Debug, Clone, PartialEq)]
 pub enum SourceSpec {
     V4l(V4lConfig),
@@ -31,6 +35,8 @@ pub enum SpecError {
     BadSize(String),
     #[error("bad frame rate `{0}`: expected a positive number, e.g. 30")]
     BadRate(String),
+    #[error("frame rate `{0}` is outside {lo}..={hi} frames per second", lo = FPS_RANGE.start(), hi = FPS_RANGE.end())]
+    RateOutOfRange(String),
     #[error("bad pixel format `{0}`: expected mjpeg, yuyv or auto")]
     BadFormat(String),
     #[error("unexpected `{0}` after the mode; the mode is WxH:FPS:FORMAT")]
@@ -106,11 +112,18 @@ fn parse_replay(rest: &str) -> Result<ReplayConfig, SpecError> {
     })
 }
 
-fn parse_fps(s: &str) -> Result<f64, SpecError> {
-    s.parse::<f64>()
+/// A frame rate: a positive number ([`SpecError::BadRate`] otherwise) within [`FPS_RANGE`].
+pub fn parse_fps(s: &str) -> Result<f64, SpecError> {
+    let fps = s
+        .parse::<f64>()
         .ok()
         .filter(|f| f.is_finite() && *f > 0.0)
-        .ok_or_else(|| SpecError::BadRate(s.to_owned()))
+        .ok_or_else(|| SpecError::BadRate(s.to_owned()))?;
+    if FPS_RANGE.contains(&fps) {
+        Ok(fps)
+    } else {
+        Err(SpecError::RateOutOfRange(s.to_owned()))
+    }
 }
 
 impl SourceSpec {
@@ -222,6 +235,20 @@ mod tests {
             err("replay:d@-3"),
             "bad frame rate `-3`: expected a positive number, e.g. 30"
         );
+        // Issue #14: a tiny rate's frame period overflowed `Duration` and panicked.
+        for rate in ["1e-300", "0.01", "1e300", "1001"] {
+            assert_eq!(
+                err(&format!("replay:d@{rate}")),
+                format!("frame rate `{rate}` is outside 0.1..=1000 frames per second")
+            );
+        }
+        assert_eq!(
+            err("v4l:a,b@1280x720:1e-300"),
+            "frame rate `1e-300` is outside 0.1..=1000 frames per second"
+        );
+        assert!(matches!(parse_source("replay:d@nan"), Err(SpecError::BadRate(_))));
+        assert_eq!(replay("replay:d@0.1").fps, Some(0.1));
+        assert_eq!(replay("replay:d@1000").fps, Some(1000.0));
         assert_eq!(
             err("replay:d@NaN"),
             "bad frame rate `NaN`: expected a positive number, e.g. 30"

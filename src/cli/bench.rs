@@ -27,7 +27,7 @@ enum Command {
         #[arg(long, default_value = "models")]
         models: PathBuf,
         /// Frames per configuration (the replay loops); 100000 checks that RSS stays flat.
-        #[arg(long, default_value_t = 200)]
+        #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
         frames: u64,
         /// Only this profile (default: both).
         #[arg(long, value_parser = one_of::<Profile>(Profile::NAMES))]
@@ -37,7 +37,7 @@ enum Command {
         quick: bool,
         /// Deliver frames like a camera at this rate (latest-frame-wins, stamped at their tick)
         /// instead of as fast as the loop takes them.
-        #[arg(long)]
+        #[arg(long, value_parser = parse_rate)]
         rate: Option<f64>,
     },
     /// Time every network in tract (compare: scripts/models/bench_onnxruntime.py).
@@ -47,12 +47,17 @@ enum Command {
         /// Only models whose name contains this.
         #[arg(long, default_value = "")]
         filter: String,
-        #[arg(long, default_value_t = 50)]
+        #[arg(long, default_value_t = 50, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
         runs: usize,
         /// Thread counts to time each model with (tract's `multithread-mm`), e.g. `1,2`.
         #[arg(long, value_delimiter = ',', default_value = "1")]
         threads: Vec<usize>,
     },
+}
+
+/// `--rate`: frames per second within the range a `--source` accepts.
+fn parse_rate(s: &str) -> Result<f64, String> {
+    nico_gaze::capture::spec::parse_fps(s).map_err(|e| e.to_string())
 }
 
 /// Warm-up runs of each model before timing.
@@ -81,7 +86,7 @@ pub fn run(args: Args) -> Result<()> {
                 rate,
             };
             let report = bench_matrix(&options, &mut |label| eprintln!("bench: {label}"))?;
-            print!("{report}");
+            super::print(report)?;
         }
         Command::Models {
             models,
@@ -90,7 +95,7 @@ pub fn run(args: Args) -> Result<()> {
             threads,
         } => {
             let timings = nico_gaze::bench::bench_models(&models, &filter, MODEL_WARMUP, runs, &threads)?;
-            print!("{}", nico_gaze::bench::table(&timings));
+            super::print(nico_gaze::bench::table(&timings))?;
         }
     }
     Ok(())

@@ -62,6 +62,8 @@ fn init_logging(format: LogFormat) {
 
 pub fn run(args: Args) -> Result<()> {
     init_logging(args.log_format);
+    // A bad flag is refused before any file or network is loaded.
+    let spec = parse_source(&args.source)?;
     let calib = Calibration::load(&args.calib).context("refusing to start without a valid calibration")?;
     let mut config = args.pipeline.config(Profile::Light)?;
     config.tracking &= !args.no_tracking;
@@ -74,7 +76,6 @@ pub fn run(args: Args) -> Result<()> {
         tracing::info!(participant = %user.participant, "applying a user calibration");
         pipeline.set_user_calibration(Some(user));
     }
-    let spec = parse_source(&args.source)?;
     // A simulated replay carries its truth: the run is scored against it at the end.
     let truth = match &spec {
         SourceSpec::Replay(replay) if replay.dir.join("stream.json").is_file() => {
