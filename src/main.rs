@@ -66,6 +66,8 @@ fn run(command: Command) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     match run(Cli::parse().command) {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader went away (`| head`): what it did not read, it did not want.
+        Err(error) if cli::is_broken_pipe(&error) => ExitCode::SUCCESS,
         Err(error) => {
             // What failed, then why: each cause once, on one line.
             eprintln!("Error: {error:#}");

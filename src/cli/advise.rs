@@ -36,6 +36,6 @@ pub fn run(args: Args) -> Result<()> {
         seed: args.seed,
         out: args.out,
     };
-    print!("{}", run_advise(&input)?);
+    super::print(run_advise(&input)?)?;
     Ok(())
 }

@@ -20,8 +20,8 @@ pub fn run(args: Args) -> Result<()> {
     let Command::Show { file } = args.command;
     let calib = Calibration::load(&file)?;
     if !calib.description.is_empty() {
-        println!("{}", calib.description);
+        super::println(&calib.description)?;
     }
-    println!("{}", Summary::of(&calib));
+    super::println(Summary::of(&calib))?;
     Ok(())
 }

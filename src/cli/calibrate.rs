@@ -206,7 +206,7 @@ pub fn run(args: Args) -> Result<()> {
         Command::User(user) => {
             let input = UserInput::from(user);
             let session = record(&input)?;
-            print!("{}", session.summary(&input.out));
+            super::print(session.summary(&input.out))?;
         }
     }
     Ok(())

@@ -16,16 +16,16 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let calib = Calibration::load(&args.calib)?;
     let head = nico_gaze::calib::default_head(&calib);
-    println!(
+    super::println(format_args!(
         "head at ({:.0}, {:.0}, {:.0}) mm in the left camera frame",
         head.x, head.y, head.z
-    );
+    ))?;
     let rows = nico_gaze::demo::run(&calib, &head, args.gaze_error_deg)
         .context("the demo head is not visible to both cameras")?;
     let hits = rows.iter().filter(|r| r.cell == Some(r.target)).count();
     for row in &rows {
-        println!("{row}");
+        super::println(row)?;
     }
-    println!("{hits}/{} targets hit", rows.len());
+    super::println(format_args!("{hits}/{} targets hit", rows.len()))?;
     Ok(())
 }

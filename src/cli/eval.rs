@@ -74,6 +74,6 @@ pub fn run(args: Args) -> Result<()> {
         progress,
         report: args.report,
     };
-    print!("{}", run_eval(&input)?);
+    super::print(run_eval(&input)?)?;
     Ok(())
 }

@@ -39,20 +39,20 @@ pub fn run(args: Args) -> Result<()> {
         Some(IrisLandmarker::new(Network::load(spec)?)?)
     };
     let results = single::infer_image(&mut set, iris.as_mut(), &img, &camera)?;
-    println!(
+    super::println(format_args!(
         "{}: {} face(s), {}×{} px",
         args.image.display(),
         results.len(),
         img.width(),
         img.height()
-    );
+    ))?;
     for r in &results {
-        println!("{r}");
+        super::println(r)?;
     }
     if let Some(out) = args.out {
         single::annotate(&mut img, &camera, &results);
         annotate::save_png(&img, &out)?;
-        println!("wrote {}", out.display());
+        super::println(format_args!("wrote {}", out.display()))?;
     }
     Ok(())
 }

@@ -15,9 +15,39 @@ pub mod report;
 pub mod run;
 pub mod sim;
 
+use anyhow::Context;
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use nico_gaze::choice::UnknownChoice;
+use std::fmt::Display;
+use std::io::Write;
 use std::str::FromStr;
+
+/// Writes `text` to a locked stdout, with a newline. Every command prints through this (or
+/// [`print`]): a closed stdout (`nico-gaze demo | head -1`) is an error, not a panic, and
+/// [`is_broken_pipe`] lets `main` end such a run cleanly.
+pub fn println(text: impl Display) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{text}")
+        .and_then(|()| out.flush())
+        .context("cannot write to stdout")
+}
+
+/// [`println`] without the newline.
+pub fn print(text: impl Display) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    write!(out, "{text}")
+        .and_then(|()| out.flush())
+        .context("cannot write to stdout")
+}
+
+/// Whether a command stopped because its reader closed the pipe: nothing is left to say to it.
+pub fn is_broken_pipe(error: &anyhow::Error) -> bool {
+    error.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
 
 /// A flag selecting one of a library enum's names: clap lists the names in help and errors.
 pub fn one_of<T>(names: &'static [&'static str]) -> impl TypedValueParser<Value = T>

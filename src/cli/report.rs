@@ -40,6 +40,6 @@ pub fn run(args: Args) -> Result<()> {
         user_calib_k: args.user_calib_k,
         user_calib_kind: args.user_calib_kind,
     };
-    print!("{}", run_report(&input)?);
+    super::print(run_report(&input)?)?;
     Ok(())
 }

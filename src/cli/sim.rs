@@ -154,7 +154,7 @@ impl Common {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    println!("{}", report(&args.command)?);
+    super::println(report(&args.command)?)?;
     Ok(())
 }
 
