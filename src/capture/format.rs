@@ -96,6 +96,10 @@ pub struct FormatOffer {
     pub sizes: Vec<SizeRates>,
 }
 
+/// Frame rates a source may be asked for (frames per second): `--source` rates and the rate a
+/// replay's `stream.json` declares; the same range bounds `bench pipeline --rate`.
+pub const FPS_RANGE: std::ops::RangeInclusive<f64> = 0.1..=1000.0;
+
 /// The request: `format: None` prefers MJPEG and falls back to YUYV.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FormatRequest {

@@ -191,7 +191,7 @@ fn stream_fps(dir: &Path) -> Option<f64> {
     value
         .get("fps")?
         .as_f64()
-        .filter(|f| super::spec::FPS_RANGE.contains(f))
+        .filter(|f| super::format::FPS_RANGE.contains(f))
 }
 
 /// All pairs under `dir`, in natural order of their paths, and the count of files without a partner.

@@ -1,5 +1,6 @@
 //! The `--source` argument: `v4l:LEFT,RIGHT[@WxH[:FPS[:mjpeg|yuyv|auto]]]` or `replay:DIR[@FPS][:loop]`.
 
+pub use super::format::FPS_RANGE;
 use super::format::{FormatRequest, PixelFormat};
 use super::replay::{ReplayConfig, ReplaySource};
 use super::v4l::{V4lConfig, V4lSource};
@@ -14,10 +15,6 @@ pub const DEFAULT_REQUEST: FormatRequest = FormatRequest {
     fps: 30.0,
     format: None,
 };
-
-/// Frame rates a source may be asked for (frames per second); the same range bounds
-/// `bench pipeline --rate`.
-pub const FPS_RANGE: std::ops::RangeInclusive<f64> = 0.1..=1000.0;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum SourceSpec {
