@@ -28,7 +28,12 @@ pub struct ModelTiming {
     pub run_peak_mib: f64,
 }
 
+/// The `q` quantile of sorted samples; NaN (reported as such) when there are none, e.g. a library
+/// caller asking for 0 runs (the command line refuses `--runs 0` and `--frames 0`).
 fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
     sorted[((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1]
 }
 
@@ -417,4 +422,17 @@ pub fn pipeline_table(runs: &[PipelineBench]) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantile;
+
+    /// Issue #14: `bench models --runs 0` indexed an empty list of timings.
+    #[test]
+    fn quantiles_of_no_samples_are_nan_not_a_panic() {
+        assert!(quantile(&[], 0.5).is_nan());
+        assert_eq!(quantile(&[1.0, 2.0, 3.0], 0.5), 2.0);
+        assert_eq!(quantile(&[1.0, 2.0, 3.0], 0.99), 3.0);
+    }
 }
