@@ -23,8 +23,8 @@
 //! - Corneal highlight: a specular reflection of a light at a fixed place, so it stays put while
 //!   the iris moves, as on a real cornea.
 
+use super::json::read_json;
 use super::mesh::{cross, dot, sub, TriangleMesh};
-use super::output::read_json;
 use super::texture::{Glasses, Photo, Rgb};
 use super::SimError;
 use crate::geometry::Pose;

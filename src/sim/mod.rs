@@ -18,6 +18,7 @@ pub mod eyehead;
 pub mod face;
 pub mod head;
 pub mod image;
+pub mod json;
 pub mod mesh;
 pub mod output;
 pub mod photometric;

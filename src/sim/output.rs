@@ -2,10 +2,10 @@
 //! stream), the per-frame seeds, and directory/JSON helpers with errors naming the path.
 
 use super::image::{save, FileFormat, LinearImage, PixelFormat};
+pub use super::json::{read_json, write_json};
 use super::photometric::Photometric;
 use super::scene::Supersampling;
 use super::SimError;
-use serde::Serialize;
 use std::path::Path;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,24 +57,5 @@ pub fn create_dir(path: &Path) -> Result<(), SimError> {
     std::fs::create_dir_all(path).map_err(|source| SimError::Write {
         path: path.to_owned(),
         source,
-    })
-}
-
-pub fn write_json(path: &Path, value: &impl Serialize) -> Result<(), SimError> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| SimError::Encode(e.to_string()))?;
-    std::fs::write(path, text + "\n").map_err(|source| SimError::Write {
-        path: path.to_owned(),
-        source,
-    })
-}
-
-pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, SimError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SimError::Read {
-        path: path.to_owned(),
-        source,
-    })?;
-    serde_json::from_str(&text).map_err(|e| SimError::Parse {
-        path: path.to_owned(),
-        message: e.to_string(),
     })
 }
