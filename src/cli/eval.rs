@@ -21,6 +21,10 @@ pub struct Args {
     /// The pipeline's profile (its gaze model is the first method).
     #[arg(long, value_parser = one_of::<Profile>(Profile::NAMES), default_value_t = Profile::Accurate)]
     profile: Profile,
+    /// The face detector (a model spec name), e.g. retinaface_mnet025_640x360; default: the
+    /// pipeline's (BlazeFace full-range).
+    #[arg(long)]
+    detector: Option<String>,
     /// Further gaze models run on the same detections.
     #[arg(long, num_args = 0.., default_values = ["ethxgaze_resnet18_f32", "mpiigaze_resnet_preact"])]
     gaze: Vec<String>,
@@ -62,6 +66,9 @@ pub fn run(args: Args) -> Result<()> {
         out: args.out,
         models: args.models,
         profile: args.profile,
+        detector: args
+            .detector
+            .unwrap_or_else(|| nico_gaze::pipeline::PipelineConfig::default().detector),
         gaze: args.gaze,
         no_networks: args.no_networks,
         head: args.head,

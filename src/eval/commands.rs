@@ -31,6 +31,8 @@ pub struct EvalInput<'a> {
     pub models: PathBuf,
     /// The pipeline's profile (its gaze model is the first method).
     pub profile: Profile,
+    /// The face detector's model (a spec name in `models`), as `run --detector`.
+    pub detector: String,
     /// Further gaze models run on the same detections.
     pub gaze: Vec<String>,
     /// Run no networks: synthetic/perfect methods only.
@@ -123,6 +125,7 @@ pub fn run_eval(args: &EvalInput) -> Result<String, EvalError> {
         config: PipelineConfig {
             models_dir: args.models.clone(),
             profile: args.profile,
+            detector: args.detector.clone(),
             ..PipelineConfig::default()
         },
         extra_gaze: args.gaze.clone(),
