@@ -109,6 +109,11 @@ parity!(
     "ethxgaze_resnet18_int8"
 );
 parity!(
+    ethxgaze_dynint8_on_rten_matches_onnxruntime,
+    Engine::Rten,
+    "ethxgaze_resnet18_dynint8"
+);
+parity!(
     mpiigaze_matches_onnxruntime,
     Engine::Tract,
     "mpiigaze_resnet_preact"

@@ -1,12 +1,14 @@
-//! int8 vs f32 ETH-XGaze **in tract** on real faces (issue #12 §2): the committed photos
+//! int8 vs f32 ETH-XGaze on real faces (issue #12 §2, #13 §2): the committed photos
 //! (`tests/data/*.jpg`, six people) and augmentations of them (mirror, ±12° roll, half-size face
 //! on a grey canvas, dark, bright), each seen with two focal lengths, go through `nico-gaze
 //! infer`'s own single-image path (detector → face mesh → head pose → ETH-XGaze normalisation);
-//! the same normalised crop then runs through the f32 and the int8 network, and the angle between
-//! their gaze directions is measured. Also tract-int8 against onnxruntime-int8 on the parity
-//! input, and the time per run of both networks (printed, not asserted).
+//! the same normalised crop then runs through the f32 network and an int8 one, and the angle
+//! between their gaze directions is measured. Two int8 graphs: the static QOperator one on tract
+//! and the dynamic ConvInteger one on rten (the accurate profile's). Also tract-int8 against
+//! onnxruntime-int8 on the parity input, and the time per run of both networks (printed, not
+//! asserted).
 //!
-//! `cargo test --test int8_accuracy -- --nocapture` prints the table in models/README.md "## int8".
+//! `cargo test --test int8_accuracy -- --nocapture` prints the tables in models/README.md "## int8".
 
 use nalgebra::Vector3;
 use nico_gaze::geometry::{metrics::angular_error_3d_deg, Camera, ImageSize, Pinhole, RadialTangential};
@@ -160,13 +162,26 @@ fn read_f32(path: &Path) -> Vec<f32> {
 
 #[test]
 fn int8_eth_xgaze_in_tract_stays_within_1_5_degrees_of_f32_on_real_faces() {
+    int8_against_f32("ethxgaze_resnet18_int8", 1.5);
+}
+
+/// The accurate profile's gaze network: the issue's bound, ≤ 1° from f32 on every input.
+#[test]
+fn dynamic_int8_eth_xgaze_on_rten_stays_within_1_degree_of_f32_on_real_faces() {
+    int8_against_f32("ethxgaze_resnet18_dynint8", 1.0);
+}
+
+/// Every input's int8-vs-f32 angle printed, the worst asserted ≤ `bound_deg`.
+fn int8_against_f32(int8_name: &str, bound_deg: f64) {
     let config = PipelineConfig {
         models_dir: root().join("models"),
+        accurate_gaze: "ethxgaze_resnet18_f32".into(),
         ..PipelineConfig::with_profile(Profile::Accurate)
     };
-    assert_eq!(config.accurate_gaze, "ethxgaze_resnet18_f32");
     let mut models = ModelSet::load(&config).unwrap();
-    let mut int8 = GazeEstimator::new(network("ethxgaze_resnet18_int8")).unwrap();
+    let net = network(int8_name);
+    let engine = net.spec().engine();
+    let mut int8 = GazeEstimator::new(net).unwrap();
     let mut cases = Vec::new();
     let mut missed = Vec::new();
     for identity in IDENTITIES {
@@ -215,8 +230,8 @@ fn int8_eth_xgaze_in_tract_stays_within_1_5_degrees_of_f32_on_real_faces() {
     let mean = angles.iter().sum::<f64>() / n as f64;
     let worst = &cases[0];
     println!(
-        "tract int8 vs f32 over {n} real-face inputs: mean {mean:.2}°, median {:.2}°, max {:.2}° ({}); \
-         no gaze in {} inputs {missed:?}",
+        "{int8_name} on {engine} vs f32 over {n} real-face inputs: mean {mean:.2}°, median {:.2}°, \
+         max {:.2}° ({}); no gaze in {} inputs {missed:?}",
         median(angles.clone()),
         worst.angle_deg,
         worst.name,
@@ -235,7 +250,7 @@ fn int8_eth_xgaze_in_tract_stays_within_1_5_degrees_of_f32_on_real_faces() {
         "int8 and f32 agree to {mean}°: the int8 network is not the one running"
     );
     assert!(
-        worst.angle_deg <= 1.5,
+        worst.angle_deg <= bound_deg,
         "int8 is {:.2}° from f32 on {}",
         worst.angle_deg,
         worst.name

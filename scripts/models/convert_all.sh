@@ -4,7 +4,8 @@
 #   1. venvs .venv/models, .venv/torch  (scripts/venv.sh, from scripts/models/requirements-*.txt)
 #   2. MediaPipe tflite -> ONNX          (convert_mediapipe.py,  tflite venv)
 #   3. ETH-XGaze, MPIIGaze, RetinaFace   (export_*.py,           torch venv)
-#   4. int8 ETH-XGaze                    (quantize.py,           torch venv)
+#   4. int8 ETH-XGaze                    (quantize.py,           torch venv;
+#                                         quantize_dynamic.py,   int8 venv)
 #   5. models/*.toml + face model json   (write_specs.py,        torch venv)
 #   6. parity fixtures                   (make_parity_fixtures.py, torch venv)
 #   7. with --bench: onnxruntime timings (bench_onnxruntime.py)
@@ -29,6 +30,7 @@ done
 
 VM="$(bash scripts/venv.sh models)"
 VT="$(bash scripts/venv.sh torch)"
+VI="$(bash scripts/venv.sh int8)"
 
 step() { echo; echo "== $*"; "$@"; }
 export PYTHONHASHSEED=0
@@ -37,6 +39,8 @@ step "$VT/bin/python" "$here/export_ethxgaze.py"
 step "$VT/bin/python" "$here/export_mpiigaze.py"
 step "$VT/bin/python" "$here/export_retinaface.py"
 step "$VT/bin/python" "$here/quantize.py"
+# Its accuracy check reads the committed hopper fixture (step 6 rewrites it unchanged).
+step "$VI/bin/python" "$here/quantize_dynamic.py"
 step "$VT/bin/python" "$here/write_specs.py"
 step "$VT/bin/python" "$here/make_parity_fixtures.py"
 if [[ $bench == 1 ]]; then

@@ -61,6 +61,30 @@ pub fn review(
     Review { others, switch_to }
 }
 
+/// Puts the calling (scout) thread under `SCHED_IDLE`: it then runs only when a core would
+/// otherwise be idle, so a scan never takes a core from a frame in flight (at 20 Hz a scan's
+/// 4 detector runs stole one of the gaze network's two threads for 2–3 frames, the p99).
+/// At the camera's rate the loop leaves a quarter or more of each frame period idle, and a scan
+/// finishes there; a loop that saturates both cores (an unpaced benchmark) delays scans, and the
+/// tracker's own fallback, the inline detector, covers a lost face. Not Linux, or refused (a
+/// sandbox): a warning, and the scout runs at normal priority as before.
+fn run_only_on_idle_cores() {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param for SCHED_IDLE.
+        let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
+        if rc != 0 {
+            tracing::warn!(
+                error = %std::io::Error::last_os_error(),
+                "scout: SCHED_IDLE refused; scans run at normal priority"
+            );
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    tracing::warn!("scout: no idle scheduling class on this OS; scans run at normal priority");
+}
+
 pub struct Scout {
     /// `Some` while the scout is idle: the buffers to fill for the next scan.
     idle: Option<Box<Job>>,
@@ -79,6 +103,7 @@ impl Scout {
             .name("nico-gaze-scout".into())
             .spawn(move || {
                 crate::alloc_count::set_thread_scope(crate::alloc_count::Scope::Ours);
+                run_only_on_idle_cores();
                 let mut detectors = detectors;
                 for mut job in jobs {
                     let _span = tracing::debug_span!("scout_scan").entered();
