@@ -3,7 +3,9 @@
 //! frames in order at their capture times, and prints one Markdown row per run (docs/PERFORMANCE.md,
 //! "Gaze reuse").
 //!
-//! `cargo run --example gaze_reuse_truth -- DIR [accurate|light] [calib.toml]`
+//! `cargo run --example gaze_reuse_truth -- DIR [accurate|light] [calib.toml] [gaze model]`
+//! (the last names another gaze network for the profile, e.g. `ethxgaze_resnet18_f32` against
+//! the accurate default, to compare their errors on the same frames).
 
 use anyhow::{bail, Context, Result};
 use nalgebra::{Point2, Vector3};
@@ -61,7 +63,7 @@ fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some(dir) = args.first().map(PathBuf::from) else {
-        bail!("usage: gaze_reuse_truth DIR [accurate|light] [calib.toml]");
+        bail!("usage: gaze_reuse_truth DIR [accurate|light] [calib.toml] [gaze model]");
     };
     let profile = match args.get(1).map(String::as_str) {
         None | Some("accurate") => Profile::Accurate,
@@ -71,7 +73,13 @@ fn main() -> Result<()> {
     let calib_path = args.get(2).map_or("calib/example-nico.toml", String::as_str);
     let calib = Calibration::load(Path::new(calib_path)).with_context(|| calib_path.to_owned())?;
     let manifest = StreamManifest::load(&dir)?;
-    let base = PipelineConfig::with_profile(profile);
+    let mut base = PipelineConfig::with_profile(profile);
+    if let Some(model) = args.get(3) {
+        match profile {
+            Profile::Accurate => base.accurate_gaze = model.clone(),
+            Profile::Light => base.light_gaze = model.clone(),
+        }
+    }
     let runs = [false, true].map(|reuse| {
         let config = PipelineConfig {
             gaze_reuse: reuse,
