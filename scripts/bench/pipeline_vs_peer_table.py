@@ -18,8 +18,14 @@ def load(d, name):
         sys.exit(f"{path}: {e} (run scripts/bench/pipeline_vs_peer.sh first)")
 
 
+def reuse(run):
+    """The run's one setting `--quick` varies: gaze reuse on (the default) or off."""
+    return "reuse off" if run["configuration"].endswith("no gaze reuse") else "reuse on"
+
+
 def rust_runs(report):
-    return {r["profile"]: r for r in report["runs"] if r["rate_hz"] is None}
+    """Each profile's unpaced default run (gaze reuse on); `--quick` also runs it with reuse off."""
+    return {r["profile"]: r for r in report["runs"] if r["rate_hz"] is None and reuse(r) == "reuse on"}
 
 
 def precision(model):
@@ -35,6 +41,7 @@ def main():
     rust_curve = load(d, "rust_curve.json")
     peer_by_label = {r["label"]: r for r in sweep["runs"]}
     print(f"peer: {sweep['runtime']}; {len(sweep['runs'])} configurations")
+    print("\nRust: each profile's default run (gaze reuse on).")
     print("\n| profile | Rust fps (before / after) | Rust p50 / p99 ms | peer's best | peer fps | peer p50 / p99 ms | Rust / peer best |")
     print("|---|---|---|---|---|---|---|")
     for profile in ("accurate", "light"):
@@ -52,8 +59,8 @@ def main():
                   f"{a['latency_p50_ms']:.1f} / {a['latency_p99_ms']:.1f} | {what}: {peer['label']} | {peer['fps']:.1f} | "
                   f"{peer['latency_ms']['p50']:.1f} / {peer['latency_ms']['p99']:.1f} | **{rust_fps / peer['fps']:.2f}×** |")
     controls = {c["rate_hz"]: c for c in rust_curve["controls"]}
-    print("\n| profile | camera Hz | Rust fps | Rust p50 / p99 ms | peer | peer fps | peer p50 / p99 ms | control p99 ms |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| profile | camera Hz | Rust (gaze reuse) | Rust fps | Rust p50 / p99 ms | peer | peer fps | peer p50 / p99 ms | control p99 ms |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rust_curve["runs"]:
         if r["rate_hz"] is None:
             continue
@@ -62,7 +69,7 @@ def main():
             peer = ("— | — | —" if p is None else
                     f"{p['label']} | {p['fps']:.1f} | {p['latency_ms']['p50']:.1f} / {p['latency_ms']['p99']:.1f}")
             c = controls.get(r["rate_hz"])
-            print(f"| {r['profile']} | {r['rate_hz']:g} | {r['fps']:.1f} | {r['latency_p50_ms']:.1f} / "
+            print(f"| {r['profile']} | {r['rate_hz']:g} | {reuse(r).removeprefix('reuse ')} | {r['fps']:.1f} | {r['latency_p50_ms']:.1f} / "
                   f"{r['latency_p99_ms']:.1f} | {peer} | {'—' if c is None else format(c['p99_ms'], '.1f')} |")
 
 
