@@ -214,6 +214,8 @@ pub struct PipelineBench {
     /// p50 / p99 per stage, ms: detect, landmarks, gaze, geometry.
     pub stages_ms: [(f64, f64); 4],
     pub detections: u64,
+    /// Background scans that came back during the measured frames.
+    pub scans: u64,
     /// Frames that reused the last gaze run (`PipelineConfig::gaze_reuse`).
     pub gaze_reused: u64,
     pub no_face: u64,
@@ -395,6 +397,7 @@ pub fn bench_pipeline(
             ms(&mut stats.geometry),
         ],
         detections: stats.detections,
+        scans: stats.scans,
         gaze_reused: stats.gaze_reused,
         no_face: stats.no_face,
         cpu_ms_per_frame: (cpu_seconds() - cpu_start) * 1e3 / n,
@@ -460,13 +463,13 @@ pub fn rss_traces(runs: &[PipelineBench]) -> String {
 /// A Markdown table of pipeline runs.
 pub fn pipeline_table(runs: &[PipelineBench]) -> String {
     let mut s = String::from(
-        "| run | frames | fps | latency p50 / p99 ms | detect p50 / p99 | landmarks p50 / p99 | gaze p50 / p99 | geometry p50 | detections | gaze reused | CPU ms/frame | RSS start → end MiB | our allocations (run start-up incl.) | engine allocs/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| run | frames | fps | latency p50 / p99 ms | detect p50 / p99 | landmarks p50 / p99 | gaze p50 / p99 | geometry p50 | detections | scans back | gaze reused | CPU ms/frame | RSS start → end MiB | our allocations (run start-up incl.) | engine allocs/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in runs {
         let [d, l, g, geo] = r.stages_ms;
         s += &format!(
-            "| {} | {} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2} | {} | {} | {:.1} | {:.0} → {:.0} | {} | {:.0} |\n",
-            r.label, r.frames, r.fps, r.latency_p50_ms, r.latency_p99_ms, d.0, d.1, l.0, l.1, g.0, g.1, geo.0, r.detections, r.gaze_reused,
+            "| {} | {} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2} | {} | {} | {} | {:.1} | {:.0} → {:.0} | {} | {:.0} |\n",
+            r.label, r.frames, r.fps, r.latency_p50_ms, r.latency_p99_ms, d.0, d.1, l.0, l.1, g.0, g.1, geo.0, r.detections, r.scans, r.gaze_reused,
             r.cpu_ms_per_frame, r.rss_start_mib, r.rss_end_mib, r.ours_allocations, r.engine_allocations_per_frame
         );
     }

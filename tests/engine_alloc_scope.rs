@@ -46,7 +46,13 @@ fn an_engine_pool_allocates_as_the_engine_never_unattributed() {
             used.engine, used.ours, used.unattributed
         );
         assert!(used.engine > 0, "{name}: no engine allocations counted: {used:?}");
-        assert_eq!(used.unattributed, 0, "{name}: pool threads not charged to the engine: {used:?}");
-        assert_eq!(used.ours, 0, "{name}: the engine's run was charged to us: {used:?}");
+        assert_eq!(
+            used.unattributed, 0,
+            "{name}: pool threads not charged to the engine: {used:?}"
+        );
+        assert_eq!(
+            used.ours, 0,
+            "{name}: the engine's run was charged to us: {used:?}"
+        );
     }
 }

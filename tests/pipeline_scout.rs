@@ -83,3 +83,37 @@ fn with_a_background_scan_only_the_first_frame_runs_the_detector() {
         assert!(o.iter().all(|o| o.face && o.others == 0 && !o.switched));
     }
 }
+
+/// The scout runs at the lowest priority: a loop paced like a camera leaves it the idle part of
+/// each frame period, so its scans come back and are counted (`FrameOutcome::scanned`). The
+/// frames go on (up to 20 s: the other tests of this binary may hold both cores for a while)
+/// until three scans are back.
+#[test]
+fn background_scans_come_back_when_the_loop_leaves_idle_time() {
+    let frames = replay_frames(20);
+    let mut p = pipeline_with(PipelineConfig {
+        models_dir: repo().join("models"),
+        profile: Profile::Light,
+        redetect_every: 10,
+        ..PipelineConfig::default()
+    });
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let (scanned, processed) = p.with_workers(|p| {
+        let (mut scanned, mut processed) = (0, 0);
+        for (i, f) in frames.iter().cycle().enumerate() {
+            scanned += usize::from(p.process(&f.left, &f.right, i as u64 * 33_333).unwrap().scanned);
+            processed += 1;
+            if scanned >= 3 || Instant::now() > deadline {
+                break;
+            }
+            // A 30 Hz camera's frame period, of which the light loop needs a third.
+            std::thread::sleep(Duration::from_millis(25));
+        }
+        (scanned, processed)
+    });
+    println!("{scanned} scans back in {processed} paced frames");
+    assert!(
+        scanned >= 3,
+        "only {scanned} background scans came back in {processed} paced frames"
+    );
+}

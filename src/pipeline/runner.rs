@@ -41,6 +41,8 @@ pub struct RunStats {
     /// Frames whose face mesh was refused as not a face's (`FrameOutcome::implausible_face`).
     pub faces_refused: u64,
     pub detections: u64,
+    /// Background scans that came back (the scout runs only on otherwise idle cores).
+    pub scans: u64,
     /// Frames that reused the last gaze run instead of running the network.
     pub gaze_reused: u64,
     pub cells: u64,
@@ -77,12 +79,13 @@ impl RunStats {
     /// One human-readable status line.
     pub fn line(&mut self) -> String {
         format!(
-            "frames {} ({:.1} fps), cells {}, gaze reused {}, no face {}, faces refused {}, faces over capacity {}, stale {}, capture skipped {}, disconnects {}, reconnects {}, sink errors {}; \
+            "frames {} ({:.1} fps), cells {}, gaze reused {}, scans {}, no face {}, faces refused {}, faces over capacity {}, stale {}, capture skipped {}, disconnects {}, reconnects {}, sink errors {}; \
              health {}; latency p50 {:.1} ms p99 {:.1} ms; detect p50 {:.1} ms, landmarks p50 {:.1} ms, gaze p50 {:.1} ms",
             self.frames,
             self.fps(),
             self.cells,
             self.gaze_reused,
+            self.scans,
             self.no_face,
             self.faces_refused,
             self.faces_dropped,
@@ -266,6 +269,7 @@ fn count_outcome(stats: &mut RunStats, outcome: &FrameOutcome) {
     stats.frames += 1;
     stats.detections += u64::from(outcome.detected);
     stats.gaze_reused += u64::from(outcome.gaze_reused);
+    stats.scans += u64::from(outcome.scanned);
     stats.no_face += u64::from(!outcome.face);
     stats.faces_dropped += u64::from(outcome.faces_dropped);
     stats.faces_refused += u64::from(outcome.implausible_face);

@@ -66,6 +66,8 @@ pub struct FrameOutcome {
     pub detected: bool,
     /// Whether a background scan came back this frame and moved tracking to another person.
     pub switched: bool,
+    /// Whether a background scan's result came back this frame (the scout keeps up).
+    pub scanned: bool,
     /// Whether the gaze network was skipped and its last answer reused (`PipelineConfig::gaze_reuse`).
     pub gaze_reused: bool,
     /// How far the normalised eyes changed since the last gaze run, grey levels (what
@@ -216,6 +218,7 @@ impl GazePipeline {
             ..FrameOutcome::default()
         };
         let scan = self.scout.as_mut().and_then(Scout::poll).transpose()?;
+        out.scanned = scan.is_some();
         let tracked =
             self.config.tracking && self.perceive_by_tracking(left, right, scan.as_ref(), &mut out)?;
         if !tracked && !self.perceive_by_detection(left, right, &mut out)? {
