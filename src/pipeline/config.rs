@@ -46,6 +46,17 @@ pub enum PrimaryRule {
     Largest,
 }
 
+/// Where the right view's eye midpoint (the head point's right half) comes from while tracking.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RightEye {
+    /// A face mesh fitted in the right view too.
+    Mesh,
+    /// The left view's eye midpoint found along its epipolar curve in the right view
+    /// (`vision::epipolar_match`): one face mesh per frame instead of two.
+    EpipolarMatch,
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PipelineConfig {
@@ -103,6 +114,11 @@ pub struct PipelineConfig {
     pub gaze_reuse_max_turn_deg: f64,
     /// The oldest run (capture time, ms) a frame may reuse, so drift cannot accumulate.
     pub gaze_reuse_max_age_ms: u64,
+    /// Where the right eye's midpoint comes from while tracking (detection frames fit both meshes).
+    pub right_eye: RightEye,
+    /// Least normalised cross-correlation an epipolar match must reach; below it the frame has
+    /// no head point and the next one detects afresh.
+    pub min_match_correlation: f64,
 }
 
 impl Default for PipelineConfig {
@@ -139,6 +155,8 @@ impl Default for PipelineConfig {
             gaze_reuse_max_change: 5.0,
             gaze_reuse_max_turn_deg: 2.0,
             gaze_reuse_max_age_ms: 200,
+            right_eye: RightEye::Mesh,
+            min_match_correlation: 0.8,
         }
     }
 }
@@ -251,6 +269,11 @@ impl PipelineConfig {
                 "smoothing_beta",
                 self.smoothing_beta,
                 Interval::closed(0.0, 1000.0),
+            ),
+            (
+                "min_match_correlation",
+                self.min_match_correlation,
+                Interval::closed(0.0, 1.0),
             ),
             (
                 "gaze_reuse_max_change",
@@ -377,6 +400,8 @@ mod tests {
                 "gaze_reuse_max_turn_deg",
                 "[0, 90]°",
             ),
+            ("min_match_correlation = 1.5", "min_match_correlation", "[0, 1]"),
+            ("min_match_correlation = nan", "min_match_correlation", "[0, 1]"),
         ];
         for (i, (line, field, range)) in cases.into_iter().enumerate() {
             let path = write(&format!("range-{i}"), &format!("{line}\n"));
@@ -399,6 +424,7 @@ mod tests {
             "max_age_ms = 60000",
             "fixation_ms = 0",
             "smoothing_beta = 0.0",
+            "right_eye = \"epipolar_match\"\nmin_match_correlation = 0.9",
         ] {
             let path = write("range-ok", &format!("{line}\n"));
             assert!(PipelineConfig::load(&path).is_ok(), "{line}");

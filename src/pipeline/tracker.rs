@@ -3,7 +3,7 @@
 //! networks allocate inside their engine, tract or rten (docs/PERFORMANCE.md).
 
 use super::{
-    config::PipelineConfig,
+    config::{PipelineConfig, RightEye},
     models::ModelSet,
     perception::ViewPerception,
     scout::{review, Scan, Scout},
@@ -15,6 +15,8 @@ use crate::geometry::{pnp::PoseFit, stereo::Triangulation, table::Ray, GeometryE
 use crate::image::RgbImage;
 use crate::infer::{InferError, Pool};
 use crate::vision::{
+    epipolar_match::EpipolarMatcher,
+    face_mesh::{LEFT_IMAGE_EYE, RIGHT_IMAGE_EYE},
     gaze::GazeEstimator,
     gaze_reuse::{ReuseFrame, ReusePolicy},
     head_pose,
@@ -93,6 +95,10 @@ pub struct GazePipeline {
     last_head_pose: Option<crate::geometry::Pose>,
     workers: std::sync::Arc<rayon::ThreadPool>,
     user_calibration: Option<crate::calib::UserCalibration>,
+    /// Finds the left eye midpoint in the right view (`RightEye::EpipolarMatch`).
+    matcher: EpipolarMatcher,
+    /// This frame's eye midpoint in the right view: its mesh's, or the epipolar match.
+    right_midpoint: Option<Point2<f64>>,
 }
 
 fn micros(since: Instant) -> u32 {
@@ -140,6 +146,7 @@ impl GazePipeline {
             views: [ViewPerception::new(dl, ml), ViewPerception::new(dr, mr)],
             scout,
             gaze_reuse: config.gaze_reuse_policy(),
+            matcher: EpipolarMatcher::new(config.min_match_correlation),
             config,
             calib,
             gaze,
@@ -149,6 +156,7 @@ impl GazePipeline {
             last_head_pose: None,
             workers: std::sync::Arc::new(workers),
             user_calibration: None,
+            right_midpoint: None,
         })
     }
 
@@ -262,13 +270,38 @@ impl GazePipeline {
         }
         let start = Instant::now();
         let [vl, vr] = &mut self.views;
+        let matching = switch_to.is_none() && self.config.right_eye == RightEye::EpipolarMatch;
         let (l, r) = match switch_to {
             Some((fl, fr)) => rayon::join(|| vl.start_tracking(left, &fl), || vr.start_tracking(right, &fr)),
+            None if matching => (vl.track(left), Ok(true)),
             None => rayon::join(|| vl.track(left), || vr.track(right)),
+        };
+        let tracked = l? && r?;
+        self.right_midpoint = match (tracked, matching) {
+            (false, _) => None,
+            (true, false) => Some(vr.landmarks.eye_midpoint()),
+            (true, true) => {
+                let lm = &vl.landmarks;
+                let corners = [
+                    LEFT_IMAGE_EYE[0],
+                    LEFT_IMAGE_EYE[1],
+                    RIGHT_IMAGE_EYE[0],
+                    RIGHT_IMAGE_EYE[1],
+                ]
+                .map(|i| lm.pixel(i));
+                let found =
+                    self.matcher
+                        .eye_midpoint(&self.calib.rig, left, right, &lm.eye_midpoint(), &corners);
+                if found.is_none() {
+                    // No trustworthy match: this frame has no head point, the next detects.
+                    vr.tracking = None;
+                }
+                found
+            }
         };
         out.times.landmarks_us = micros(start);
         self.frames_since_detection += 1;
-        Ok(l? && r?)
+        Ok(tracked)
     }
 
     /// Counts the people a background scan found and returns the primary person's detections
@@ -329,7 +362,9 @@ impl GazePipeline {
             || vr.start_tracking(right, &face_r),
         );
         out.times.landmarks_us = micros(start);
-        Ok(l? && r?)
+        let tracked = l? && r?;
+        self.right_midpoint = tracked.then(|| vr.landmarks.eye_midpoint());
+        Ok(tracked)
     }
 
     fn lose_face(&mut self, out: &mut FrameOutcome) {
@@ -387,12 +422,10 @@ impl GazePipeline {
     /// The paper's head point: the eye midpoint, triangulated; `None` (invalid geometry) when
     /// the two eyes' midpoints do not agree within the configured reprojection bound.
     fn head_point(&mut self, out: &mut FrameOutcome) -> Option<Triangulation> {
-        let (ll, lr) = (&self.views[0].landmarks, &self.views[1].landmarks);
+        let left = self.views[0].landmarks.eye_midpoint();
         let head = self
-            .calib
-            .rig
-            .triangulate_pixels(&ll.eye_midpoint(), &lr.eye_midpoint())
-            .ok()
+            .right_midpoint
+            .and_then(|right| self.calib.rig.triangulate_pixels(&left, &right).ok())
             .filter(|t| t.rms_error_px() <= self.config.max_triangulation_px);
         match &head {
             Some(head) => out.head = Some(head.point),

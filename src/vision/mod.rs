@@ -6,6 +6,7 @@ pub mod binned;
 pub mod blazeface;
 pub mod crop;
 pub mod detector;
+pub mod epipolar_match;
 pub mod face_mesh;
 pub mod gaze;
 pub mod gaze_reuse;
