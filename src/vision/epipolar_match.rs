@@ -210,7 +210,8 @@ fn normalise(values: &mut [f32]) -> Option<()> {
         energy += *v * *v;
     }
     let norm = energy.sqrt();
-    if !(norm > 1e-3) {
+    // NaN-safe: a NaN energy is no patch either.
+    if norm.is_nan() || norm <= 1e-3 {
         return None;
     }
     values.iter_mut().for_each(|v| *v /= norm);
