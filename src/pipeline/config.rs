@@ -155,7 +155,9 @@ impl Default for PipelineConfig {
             gaze_reuse_max_change: 5.0,
             gaze_reuse_max_turn_deg: 2.0,
             gaze_reuse_max_age_ms: 200,
-            right_eye: RightEye::Mesh,
+            // One face mesh per tracked frame: head points as good as two meshes' on the bundled
+            // stream's truth, 6–7 ms less CPU a frame (docs/PERFORMANCE.md).
+            right_eye: RightEye::EpipolarMatch,
             min_match_correlation: 0.8,
         }
     }

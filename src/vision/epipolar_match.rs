@@ -33,6 +33,10 @@ const FARTHEST_MM: f64 = 3000.0;
 /// behind the nose bridge, never far in front of it.
 const CORNERS_FROM_MM: f64 = -15.0;
 const CORNERS_TO_MM: f64 = 45.0;
+/// While tracking, the face is sought this far (mm) either side of the last frame's depth
+/// first — a head does not move 15 cm in depth between frames — and over every depth only when
+/// that fails: a fifth of the candidates.
+const TRACKED_DEPTH_MM: f64 = 150.0;
 /// Candidates along the curve at most (about two per pixel of the curve's length).
 const MAX_CANDIDATES: usize = 512;
 
@@ -53,6 +57,8 @@ pub struct EpipolarMatcher {
     patch: [f32; COLS * ROWS],
     scores: [f64; MAX_CANDIDATES],
     candidates: [Point2<f64>; MAX_CANDIDATES],
+    /// The face's depth in the last frame matched (`None` before the first, or after a failure).
+    last_depth_mm: Option<f64>,
 }
 
 impl EpipolarMatcher {
@@ -63,6 +69,7 @@ impl EpipolarMatcher {
             patch: [0.0; COLS * ROWS],
             scores: [f64::NAN; MAX_CANDIDATES],
             candidates: [Point2::origin(); MAX_CANDIDATES],
+            last_depth_mm: None,
         }
     }
 
@@ -79,14 +86,18 @@ impl EpipolarMatcher {
         corners: &[Point2<f64>; 4],
     ) -> Option<Point2<f64>> {
         let span = (corners[3] - corners[0]).norm();
-        let face = self.find(
-            rig,
-            left,
-            right,
-            midpoint,
-            span * FACE_STEP_OF_SPAN,
-            (NEAREST_MM, FARTHEST_MM),
-        )?;
+        let step = span * FACE_STEP_OF_SPAN;
+        let near_last = self.last_depth_mm.and_then(|d| {
+            let range = (
+                (d - TRACKED_DEPTH_MM).max(NEAREST_MM),
+                (d + TRACKED_DEPTH_MM).min(FARTHEST_MM),
+            );
+            self.find(rig, left, right, midpoint, step, range)
+        });
+        let face =
+            near_last.or_else(|| self.find(rig, left, right, midpoint, step, (NEAREST_MM, FARTHEST_MM)));
+        self.last_depth_mm = face.map(|f| f.depth_mm);
+        let face = face?;
         let depths = (face.depth_mm + CORNERS_FROM_MM, face.depth_mm + CORNERS_TO_MM);
         let mut sum = nalgebra::Vector2::zeros();
         for corner in corners {
