@@ -163,6 +163,25 @@ def strip_unused_domains(model):
     return model
 
 
+def save_quantised(q, src: pathlib.Path, dst: pathlib.Path, quantiser: str) -> Dict[str, int]:
+    """Stamps a quantised model with its source and quantiser, checks it (full ONNX check, fixed
+    shapes), writes it to `dst` and returns its op counts."""
+    import onnx
+    import onnxruntime
+
+    for k, v in {"quantised_from": src.name, "quantised_from_sha256": common.sha256_file(src),
+                 "quantiser": f"onnxruntime {onnxruntime.__version__} {quantiser}"}.items():
+        e = q.metadata_props.add()
+        e.key, e.value = k, v
+    onnx.checker.check_model(q, full_check=True)
+    common.assert_fixed_shapes(q)
+    onnx.save(q, str(dst))
+    ops: Dict[str, int] = {}
+    for n in q.graph.node:
+        ops[n.op_type] = ops.get(n.op_type, 0) + 1
+    return ops
+
+
 def main():
     import onnx
     import onnxruntime
@@ -209,17 +228,7 @@ def main():
         q.doc_string = (f"{dst.stem}: int8 (QOperator QLinearConv, u8 activations / s8 "
                         f"{'per-tensor' if args.per_tensor else 'per-channel'} weights) of {src.name}; "
                         f"scripts/models/quantize.py")
-        for k, v in {"quantised_from": src.name, "quantised_from_sha256": common.sha256_file(src),
-                     "quantiser": f"onnxruntime {onnxruntime.__version__} quantize_static"}.items():
-            e = q.metadata_props.add()
-            e.key, e.value = k, v
-        onnx.checker.check_model(q, full_check=True)
-        common.assert_fixed_shapes(q)
-        onnx.save(q, str(dst))
-
-        ops = {}
-        for n in q.graph.node:
-            ops[n.op_type] = ops.get(n.op_type, 0) + 1
+        ops = save_quantised(q, src, dst, "quantize_static")
         fs, qs = common.ort_session(src), common.ort_session(dst)
         onames = [o.name for o in fs.get_outputs()]
 
