@@ -70,6 +70,12 @@ impl Normalisation {
 
     /// Warps the normalised image from the raw frame into an NCHW tensor. Returns the share of
     /// pixels that fell inside the frame (a face at the image border gives a partial crop).
+    ///
+    /// The source pixel is exact (a ray through the real camera model) at every [`GRID`]-th
+    /// pixel and bilinear between those nodes: the map is smooth, so this is within a few
+    /// thousandths of a pixel of projecting every pixel (`the_grid_map_matches_the_exact_one`)
+    /// at ~1/50 of the projections — the ETH-XGaze crop's warp took 3.4 ms, on the frame's
+    /// critical path. A cell with a corner the camera cannot project is done pixel by pixel.
     pub fn warp(
         &self,
         image: &RgbImage,
@@ -80,18 +86,84 @@ impl Normalisation {
         dst: &mut [f32],
     ) -> f64 {
         let [w, h] = virtual_camera.image_size;
+        let exact = |x: usize, y: usize| -> Option<Point2<f64>> {
+            let sx = if flip { w - 1 - x } else { x };
+            camera.project(&Point3::from(self.ray(virtual_camera, sx as f64, y as f64)))
+        };
+        let (cols, rows) = (nodes(w), nodes(h));
+        let mut grid = [None; MAX_NODES];
+        let gridded = cols * rows <= MAX_NODES;
+        if gridded {
+            for r in 0..rows {
+                for c in 0..cols {
+                    grid[r * cols + c] = exact(node(c, w), node(r, h));
+                }
+            }
+        }
         let mut inside = 0usize;
         fill_mapped(w, h, norm, dst, |x, y, out| {
-            let sx = if flip { w - 1 - x } else { x };
-            let ray = self.ray(virtual_camera, sx as f64, y as f64);
-            let sample = camera
-                .project(&Point3::from(ray))
-                .and_then(|p: Point2<f64>| image.sample_bilinear(p.x, p.y));
+            let source = if gridded {
+                interpolated(&grid, cols, (x, w), (y, h)).or_else(|| exact(x, y))
+            } else {
+                exact(x, y)
+            };
+            let sample = source.and_then(|p| image.sample_bilinear(p.x, p.y));
             *out = sample.unwrap_or([0.0; 3]);
             inside += usize::from(sample.is_some());
         });
         inside as f64 / (w * h) as f64
     }
+}
+
+/// Normalised pixels between the warp's exact nodes.
+const GRID: usize = 8;
+/// Nodes the warp's grid holds (on the stack): crops up to 312 × 312 px; larger ones are
+/// projected pixel by pixel.
+const MAX_NODES: usize = 40 * 40;
+
+/// Nodes along a side of `len` pixels: every `GRID`-th pixel and the last one.
+fn nodes(len: usize) -> usize {
+    (len.saturating_sub(1)).div_ceil(GRID) + 1
+}
+
+/// Pixel coordinate of node `i` along a side of `len` pixels.
+fn node(i: usize, len: usize) -> usize {
+    (i * GRID).min(len.saturating_sub(1))
+}
+
+/// The source pixel of (x, y) bilinear between its cell's four nodes; `None` when one of them
+/// has no projection.
+fn interpolated(
+    grid: &[Option<Point2<f64>>],
+    cols: usize,
+    (x, w): (usize, usize),
+    (y, h): (usize, usize),
+) -> Option<Point2<f64>> {
+    let rows = nodes(h);
+    // The cell's first node; the last cell ends on the last pixel.
+    let (c, r) = (
+        (x / GRID).min(cols.saturating_sub(2)),
+        (y / GRID).min(rows.saturating_sub(2)),
+    );
+    let (c1, r1) = ((c + 1).min(cols - 1), (r + 1).min(rows - 1));
+    let fraction = |v: usize, a: usize, b: usize| {
+        if b > a {
+            (v - a) as f64 / (b - a) as f64
+        } else {
+            0.0
+        }
+    };
+    let (tx, ty) = (
+        fraction(x, node(c, w), node(c1, w)),
+        fraction(y, node(r, h), node(r1, h)),
+    );
+    let p00 = grid[r * cols + c]?.coords;
+    let p01 = grid[r * cols + c1]?.coords;
+    let p10 = grid[r1 * cols + c]?.coords;
+    let p11 = grid[r1 * cols + c1]?.coords;
+    let top = p00 + (p01 - p00) * tx;
+    let bottom = p10 + (p11 - p10) * tx;
+    Some(Point2::from(top + (bottom - top) * ty))
 }
 
 /// OpenCV's `equalizeHist` on 8-bit values, in place (the MPIIGaze eye input).
@@ -117,5 +189,75 @@ pub fn equalize_histogram(values: &mut [u8]) {
     }
     for v in values.iter_mut() {
         *v = lut[*v as usize];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::Calibration;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    /// A wide-angle (Mei) camera, a face 60 cm away a little off-centre and turned, and a
+    /// textured frame: the grid-interpolated warp against one exact projection per pixel, for
+    /// the ETH-XGaze face crop and the MPIIGaze eye crop, flipped or not.
+    #[test]
+    fn the_grid_map_matches_the_exact_one() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let calib = Calibration::load(&root.join("calib/example-nico.toml")).unwrap();
+        let camera = &calib.rig.left;
+        let size = camera.image_size();
+        let mut image = RgbImage::new(size.width, size.height);
+        for y in 0..size.height {
+            for x in 0..size.width {
+                let v = |a: f64, b: f64| (128.0 + 90.0 * (x as f64 * a).sin() * (y as f64 * b).cos()) as u8;
+                image.put_pixel(x, y, [v(0.21, 0.13), v(0.07, 0.29), v(0.17, 0.05)]);
+            }
+        }
+        let head = Pose::from_parts(
+            Translation3::new(120.0, 60.0, 600.0),
+            UnitQuaternion::from_euler_angles(0.2, -0.3, 0.1),
+        );
+        let norm = PixelNormalisation {
+            mean: [123.7, 116.3, 103.5],
+            std: [58.4, 57.1, 57.4],
+            grey: false,
+        };
+        for (size, focal, flip) in [
+            ([224, 224], 960.0, false),
+            ([60, 36], 960.0, true),
+            ([60, 36], 960.0, false),
+        ] {
+            let virtual_camera = NormalisedCamera {
+                focal_length: focal,
+                principal_point: [size[0] as f64 / 2.0, size[1] as f64 / 2.0],
+                image_size: size,
+                distance_m: 0.6,
+            };
+            let n = Normalisation::new(&Point3::new(120.0, 60.0, 600.0), &head).unwrap();
+            let len = 3 * size[0] * size[1];
+            let (mut gridded, mut exact) = (vec![0.0f32; len], vec![0.0f32; len]);
+            let coverage = n.warp(&image, camera, &virtual_camera, &norm, flip, &mut gridded);
+            fill_mapped(size[0], size[1], &norm, &mut exact, |x, y, out| {
+                let sx = if flip { size[0] - 1 - x } else { x };
+                let ray = n.ray(&virtual_camera, sx as f64, y as f64);
+                *out = camera
+                    .project(&Point3::from(ray))
+                    .and_then(|p| image.sample_bilinear(p.x, p.y))
+                    .unwrap_or([0.0; 3]);
+            });
+            let worst = gridded
+                .iter()
+                .zip(&exact)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert_eq!(coverage, 1.0);
+            // 0.002 of a standard deviation, a tenth of a grey level (measured 0.0006; a grid of
+            // 32 px gives 0.009).
+            assert!(
+                worst < 0.002,
+                "{size:?} flip {flip}: grid warp {worst} off the exact one"
+            );
+        }
     }
 }
