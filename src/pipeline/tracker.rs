@@ -267,6 +267,7 @@ impl GazePipeline {
         out.switched = switch_to.is_some();
         if out.switched {
             self.gaze.forget_kept_run();
+            self.matcher.forget_depth();
         }
         let start = Instant::now();
         let [vl, vr] = &mut self.views;
@@ -364,6 +365,7 @@ impl GazePipeline {
         out.times.landmarks_us = micros(start);
         let tracked = l? && r?;
         self.right_midpoint = tracked.then(|| vr.landmarks.eye_midpoint());
+        self.matcher.forget_depth();
         Ok(tracked)
     }
 

@@ -73,6 +73,11 @@ impl EpipolarMatcher {
         }
     }
 
+    /// Forgets the last face depth: the next match sweeps every depth (a new face was found).
+    pub fn forget_depth(&mut self) {
+        self.last_depth_mm = None;
+    }
+
     /// The right view's eye midpoint (the mean of its four eye corners, as
     /// `Landmarks::eye_midpoint`) for the left view's `corners` (outer and inner of the
     /// image-left eye, inner and outer of the image-right one) and their `midpoint`. `None` when
