@@ -103,7 +103,7 @@ impl Normalisation {
         let mut inside = 0usize;
         fill_mapped(w, h, norm, dst, |x, y, out| {
             let source = if gridded {
-                interpolated(&grid, cols, (x, w), (y, h)).or_else(|| exact(x, y))
+                interpolated(&grid, (cols, rows), (x, w), (y, h)).or_else(|| exact(x, y))
             } else {
                 exact(x, y)
             };
@@ -135,11 +135,10 @@ fn node(i: usize, len: usize) -> usize {
 /// has no projection.
 fn interpolated(
     grid: &[Option<Point2<f64>>],
-    cols: usize,
+    (cols, rows): (usize, usize),
     (x, w): (usize, usize),
     (y, h): (usize, usize),
 ) -> Option<Point2<f64>> {
-    let rows = nodes(h);
     // The cell's first node; the last cell ends on the last pixel.
     let (c, r) = (
         (x / GRID).min(cols.saturating_sub(2)),
