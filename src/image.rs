@@ -112,24 +112,52 @@ impl RgbImage {
 
     /// Bilinear sample at a sub-pixel position; `None` outside the image (a crop that leaves the
     /// frame is filled by the caller, e.g. with black as the models were trained on).
+    /// Whether [`Self::sample_inside`] may sample at (x, y): its four neighbours are all in the
+    /// image (the last row and column excluded).
+    pub fn holds_quad(&self, x: f64, y: f64) -> bool {
+        x >= 0.0 && y >= 0.0 && x < (self.width - 1) as f64 && y < (self.height - 1) as f64
+    }
+
+    /// [`Self::sample_bilinear`] where [`Self::holds_quad`] is known to hold (for a whole row
+    /// of a crop, from its two ends): the same value, without the edge cases. Panics outside.
+    #[inline]
+    pub fn sample_inside(&self, x: f64, y: f64) -> [f32; 3] {
+        let (x0, y0) = (x as usize, y as usize);
+        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+        let stride = self.width as usize * 3;
+        let i = y0 * stride + x0 * 3;
+        let (top, bottom) = (&self.data[i..i + 6], &self.data[i + stride..i + stride + 6]);
+        let mut out = [0.0f32; 3];
+        for (k, v) in out.iter_mut().enumerate() {
+            let upper = top[k] as f32 * (1.0 - fx) + top[k + 3] as f32 * fx;
+            let lower = bottom[k] as f32 * (1.0 - fx) + bottom[k + 3] as f32 * fx;
+            *v = upper * (1.0 - fy) + lower * fy;
+        }
+        out
+    }
+
+    #[inline]
     pub fn sample_bilinear(&self, x: f64, y: f64) -> Option<[f32; 3]> {
         if !(x >= 0.0 && y >= 0.0 && x <= (self.width - 1) as f64 && y <= (self.height - 1) as f64) {
             return None;
         }
-        let (x0, y0) = (x.floor() as u32, y.floor() as u32);
-        let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
+        // Truncation is the floor here (both are ≥ 0) without a libm call: this runs for every
+        // tensor pixel of every crop.
+        let (x0, y0) = (x as usize, y as usize);
         let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let (a, b, c, d) = (
-            self.pixel(x0, y0),
-            self.pixel(x1, y0),
-            self.pixel(x0, y1),
-            self.pixel(x1, y1),
-        );
+        let (width, height) = (self.width as usize, self.height as usize);
+        let dx = if x0 + 1 < width { 3 } else { 0 };
+        let dy = if y0 + 1 < height { width * 3 } else { 0 };
+        let i = (y0 * width + x0) * 3;
+        // One bounds check for the four neighbours.
+        let quad = &self.data[i..i + dy + dx + 3];
         let mut out = [0.0f32; 3];
-        for k in 0..3 {
-            let top = a[k] as f32 * (1.0 - fx) + b[k] as f32 * fx;
-            let bottom = c[k] as f32 * (1.0 - fx) + d[k] as f32 * fx;
-            out[k] = top * (1.0 - fy) + bottom * fy;
+        for (k, v) in out.iter_mut().enumerate() {
+            let (a, b) = (quad[k] as f32, quad[dx + k] as f32);
+            let (c, d) = (quad[dy + k] as f32, quad[dy + dx + k] as f32);
+            let top = a * (1.0 - fx) + b * fx;
+            let bottom = c * (1.0 - fx) + d * fx;
+            *v = top * (1.0 - fy) + bottom * fy;
         }
         Some(out)
     }
@@ -148,6 +176,21 @@ mod tests {
         assert_eq!(img.sample_bilinear(1.0, 0.5), Some([100.0, 100.0, 0.0]));
         assert_eq!(img.sample_bilinear(1.01, 0.0), None);
         assert_eq!(img.sample_bilinear(f64::NAN, 0.0), None);
+    }
+
+    #[test]
+    fn sampling_inside_is_the_checked_sample() {
+        let mut img = RgbImage::new(5, 4);
+        for (i, v) in img.as_raw_mut().iter_mut().enumerate() {
+            *v = (i * 37 % 251) as u8;
+        }
+        for (x, y) in [(0.0, 0.0), (3.99, 2.5), (1.25, 2.999), (2.0, 1.0)] {
+            assert!(img.holds_quad(x, y));
+            assert_eq!(Some(img.sample_inside(x, y)), img.sample_bilinear(x, y), "at ({x}, {y})");
+        }
+        assert!(!img.holds_quad(4.0, 1.0), "the last column has no right neighbour");
+        assert!(!img.holds_quad(1.0, 3.0), "nor the last row a lower one");
+        assert!(!img.holds_quad(f64::NAN, 1.0));
     }
 
     #[test]

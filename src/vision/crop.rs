@@ -81,6 +81,10 @@ pub fn fill_from_roi(
     let du = axes.column(0) / width as f64;
     let dv = axes.column(1) / height as f64;
     let origin = roi.centre.coords - axes.column(0) * 0.5 - axes.column(1) * 0.5;
+    if !norm.grey {
+        fill_rgb(image, &origin, (&du, &dv), (width, height), n, norm, dst);
+        return;
+    }
     let step = 1.0 / n as f64;
     let weight = 1.0 / (n * n) as f32;
     fill_mapped(width, height, norm, dst, |x, y, out: &mut [f32; 3]| {
@@ -101,6 +105,64 @@ pub fn fill_from_roi(
     });
 }
 
+/// [`fill_from_roi`] into three colour planes, one sample row at a time: the samples of a
+/// tensor row at one sub-pixel offset lie on a segment, so a segment inside the image at both
+/// ends is sampled without edge checks (the face mesh's and the detector's crops, on every
+/// frame's critical path). The sums run in the same order as the mapped fill's.
+fn fill_rgb(
+    image: &RgbImage,
+    origin: &Vector2<f64>,
+    (du, dv): (&Vector2<f64>, &Vector2<f64>),
+    (width, height): (usize, usize),
+    n: u32,
+    norm: &PixelNormalisation,
+    dst: &mut [f32],
+) {
+    let plane = width * height;
+    let (r, rest) = dst[..plane * 3].split_at_mut(plane);
+    let (g, b) = rest.split_at_mut(plane);
+    let scale = norm.std.map(|s| 1.0 / s);
+    let step = 1.0 / n as f64;
+    let weight = 1.0 / (n * n) as f32;
+    for y in 0..height {
+        let span = y * width..(y + 1) * width;
+        let (r, g, b) = (&mut r[span.clone()], &mut g[span.clone()], &mut b[span]);
+        for plane in [&mut *r, &mut *g, &mut *b] {
+            plane.fill(0.0);
+        }
+        for sy in 0..n {
+            let t = y as f64 + (sy as f64 + 0.5) * step;
+            for sx in 0..n {
+                let start = origin + du * ((sx as f64 + 0.5) * step) + dv * t;
+                let end = start + du * width.saturating_sub(1) as f64;
+                let mut add = |x: usize, rgb: [f32; 3]| {
+                    r[x] += rgb[0];
+                    g[x] += rgb[1];
+                    b[x] += rgb[2];
+                };
+                if image.holds_quad(start.x, start.y) && image.holds_quad(end.x, end.y) {
+                    for x in 0..width {
+                        let p = start + du * x as f64;
+                        add(x, image.sample_inside(p.x, p.y));
+                    }
+                } else {
+                    for x in 0..width {
+                        let p = start + du * x as f64;
+                        if let Some(rgb) = image.sample_bilinear(p.x, p.y) {
+                            add(x, rgb);
+                        }
+                    }
+                }
+            }
+        }
+        for (k, plane) in [r, g, b].into_iter().enumerate() {
+            for v in plane.iter_mut() {
+                *v = (*v * weight - norm.mean[k]) * scale[k];
+            }
+        }
+    }
+}
+
 /// Fills a square `size`×`size` NCHW tensor from a square ROI (mesh, iris), with up to 3×3
 /// samples per tensor pixel once the ROI is at least twice the tensor's size.
 pub fn fill_square(image: &RgbImage, roi: &Roi, size: usize, norm: &PixelNormalisation, dst: &mut [f32]) {
@@ -119,16 +181,18 @@ pub fn fill_mapped(
     let plane = width * height;
     let channels = if norm.grey { 1 } else { 3 };
     debug_assert!(dst.len() >= plane * channels);
+    // A multiply, not a divide, per value: this runs for every tensor pixel of every crop.
+    let scale = norm.std.map(|s| 1.0 / s);
     let mut rgb = [0.0f32; 3];
     for y in 0..height {
         for x in 0..width {
             sample(x, y, &mut rgb);
             let i = y * width + x;
             if norm.grey {
-                dst[i] = (luma(rgb) - norm.mean[0]) / norm.std[0];
+                dst[i] = (luma(rgb) - norm.mean[0]) * scale[0];
             } else {
                 for k in 0..3 {
-                    dst[k * plane + i] = (rgb[k] - norm.mean[k]) / norm.std[k];
+                    dst[k * plane + i] = (rgb[k] - norm.mean[k]) * scale[k];
                 }
             }
         }
