@@ -3,6 +3,8 @@
 
 pub mod config;
 pub mod models;
+pub mod estimate;
+pub mod perceive;
 pub mod perception;
 pub mod runner;
 pub mod scout;

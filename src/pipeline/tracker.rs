@@ -3,28 +3,18 @@
 //! networks allocate inside their engine, tract or rten (docs/PERFORMANCE.md).
 
 use super::{
-    config::{PipelineConfig, RightEye},
+    config::PipelineConfig,
+    estimate::Estimator,
     models::ModelSet,
+    perceive::Perceiver,
     perception::ViewPerception,
-    scout::{review, Scan, Scout},
-    stereo_faces::{match_faces, primary},
-    temporal::{confidence, Evidence, FixationDetector, OneEuro2, Smoother, SmootherKind, WindowedMedian2},
+    scout::Scout,
 };
 use crate::calib::Calibration;
-use crate::geometry::{pnp::PoseFit, stereo::Triangulation, table::Ray, GeometryError};
 use crate::image::RgbImage;
 use crate::infer::{InferError, Pool};
-use crate::vision::{
-    epipolar_match::EpipolarMatcher,
-    face_mesh::{LEFT_IMAGE_EYE, RIGHT_IMAGE_EYE},
-    gaze::GazeEstimator,
-    gaze_reuse::{ReuseFrame, ReusePolicy},
-    head_pose,
-    head_pose::FaceModel,
-    Face,
-};
+use crate::vision::{gaze::GazeEstimator, head_pose::FaceModel};
 use nalgebra::{Point2, Point3, Vector3};
-use std::time::Instant;
 
 /// Microseconds spent in each stage of one frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -78,31 +68,15 @@ pub struct FrameOutcome {
     pub times: StageTimes,
 }
 
+/// A frame's two halves, each with the state it alone keeps: the perception of the face in
+/// both views, and the estimation of everything after it. [`GazePipeline::process`] runs them
+/// in turn; the live loop may run one frame's estimation beside the next frame's perception
+/// (`PipelineConfig::overlap_frames`).
 pub struct GazePipeline {
     config: PipelineConfig,
-    calib: Calibration,
-    views: [ViewPerception; 2],
-    /// The periodic full-frame scan, when it runs in the background.
-    scout: Option<Scout>,
-    gaze: GazeEstimator,
-    /// When the gaze network may be skipped; `None` with reuse off.
-    gaze_reuse: Option<ReusePolicy>,
-    face_model: FaceModel,
-    smoother: Smoother,
-    fixation: FixationDetector,
-    frames_since_detection: u32,
-    others: u8,
-    last_head_pose: Option<crate::geometry::Pose>,
+    front: Perceiver,
+    back: Estimator,
     workers: std::sync::Arc<rayon::ThreadPool>,
-    user_calibration: Option<crate::calib::UserCalibration>,
-    /// Finds the left eye midpoint in the right view (`RightEye::EpipolarMatch`).
-    matcher: EpipolarMatcher,
-    /// This frame's eye midpoint in the right view: its mesh's, or the epipolar match.
-    right_midpoint: Option<Point2<f64>>,
-}
-
-fn micros(since: Instant) -> u32 {
-    since.elapsed().as_micros().min(u32::MAX as u128) as u32
 }
 
 impl GazePipeline {
@@ -134,29 +108,12 @@ impl GazePipeline {
                 .use_pool(pays.then_some(&pool))
                 .map_err(std::io::Error::other)?;
         }
+        let views = [ViewPerception::new(dl, ml), ViewPerception::new(dr, mr)];
         Ok(Self {
-            smoother: match config.smoother {
-                SmootherKind::OneEuro => Smoother::OneEuro(OneEuro2::new(
-                    config.smoothing_min_cutoff_hz,
-                    config.smoothing_beta,
-                )),
-                SmootherKind::Median => Smoother::Median(WindowedMedian2::new(config.median_window)),
-            },
-            fixation: FixationDetector::new(config.fixation_ms),
-            views: [ViewPerception::new(dl, ml), ViewPerception::new(dr, mr)],
-            scout,
-            gaze_reuse: config.gaze_reuse_policy(),
-            matcher: EpipolarMatcher::new(config.min_match_correlation),
+            front: Perceiver::new(config.clone(), calib.rig.clone(), views, scout),
+            back: Estimator::new(config.clone(), calib, gaze, face_model),
             config,
-            calib,
-            gaze,
-            face_model,
-            frames_since_detection: 0,
-            others: 0,
-            last_head_pose: None,
             workers: std::sync::Arc::new(workers),
-            user_calibration: None,
-            right_midpoint: None,
         })
     }
 
@@ -173,44 +130,44 @@ impl GazePipeline {
     }
 
     pub fn calibration(&self) -> &Calibration {
-        &self.calib
+        self.back.calibration()
     }
 
     pub fn gaze_model(&self) -> &str {
-        self.gaze.name()
+        self.back.gaze().name()
     }
 
     /// Threads the gaze network runs on (see `PipelineConfig::parallel_gaze`).
     pub fn gaze_threads(&self) -> usize {
-        self.gaze.network().threads()
+        self.back.gaze().network().threads()
     }
 
     /// Head pose (face model → left camera) of the last frame that got one; `None` after
     /// [`Self::reset`] or a frame without one. Lets the evaluation run other gaze models on the
     /// same landmarks.
     pub fn head_pose(&self) -> Option<&crate::geometry::Pose> {
-        self.last_head_pose.as_ref()
+        self.back.head_pose()
     }
 
     /// A per-person correction fitted from a few fixations (`nico-gaze report --save-user-calib`),
     /// applied to every gaze direction before the ray is cut with the table.
     pub fn set_user_calibration(&mut self, calibration: Option<crate::calib::UserCalibration>) {
-        self.user_calibration = calibration;
+        self.back.set_user_calibration(calibration);
     }
 
     pub fn face_model(&self) -> &FaceModel {
-        &self.face_model
+        self.back.face_model()
     }
 
     /// Forgets the tracked face and the temporal state (e.g. after a camera reconnect).
     pub fn reset(&mut self) {
-        for v in &mut self.views {
-            v.tracking = None;
-        }
-        self.smoother.reset();
-        self.fixation.update(None, 0);
-        self.last_head_pose = None;
-        self.gaze.forget_kept_run();
+        self.front.forget_face();
+        self.back.reset();
+    }
+
+    /// The two halves, to run on consecutive frames at once (the live loop's overlap).
+    pub fn halves(&mut self) -> (&mut Perceiver, &mut Estimator) {
+        (&mut self.front, &mut self.back)
     }
 
     /// Processes one stereo pair captured at `timestamp_us`.
@@ -225,313 +182,31 @@ impl GazePipeline {
             timestamp_us,
             ..FrameOutcome::default()
         };
-        let scan = self.scout.as_mut().and_then(Scout::poll).transpose()?;
-        out.scanned = scan.is_some();
-        let tracked =
-            self.config.tracking && self.perceive_by_tracking(left, right, scan.as_ref(), &mut out)?;
-        if !tracked && !self.perceive_by_detection(left, right, &mut out)? {
-            out.implausible_face = self.views.iter().any(|v| v.landmarks.implausible.is_some());
-            self.lose_face(&mut out);
-            return Ok(out);
-        }
-        out.face = true;
-        out.others = self.others;
-        self.estimate(left, &mut out)?;
+        let seen = self.front.perceive(left, right, &mut out)?;
+        conclude(&mut self.back, &mut self.front, seen.as_ref(), left, right, &mut out)?;
         Ok(out)
     }
+}
 
-    fn perceive_by_tracking(
-        &mut self,
-        left: &RgbImage,
-        right: &RgbImage,
-        scan: Option<&Scan>,
-        out: &mut FrameOutcome,
-    ) -> Result<bool, InferError> {
-        let _span = tracing::debug_span!("track").entered();
-        if self.views.iter().any(|v| v.tracking.is_none()) {
-            return Ok(false);
-        }
-        let due = self.config.redetect_every > 0 && self.frames_since_detection >= self.config.redetect_every;
-        if due {
-            match &mut self.scout {
-                None => return Ok(false),
-                // A busy scout is offered the next frame again.
-                Some(scout) => {
-                    if scout.offer(left, right, out.timestamp_us) {
-                        self.frames_since_detection = 0;
-                    }
-                }
+/// The estimation half of a frame the perception half has seen (`None`: no face), and what it
+/// tells the perception back: a refused epipolar match makes it detect afresh.
+pub fn conclude(
+    back: &mut Estimator,
+    front: &mut Perceiver,
+    seen: Option<&super::perceive::Perceived>,
+    left: &RgbImage,
+    right: &RgbImage,
+    out: &mut FrameOutcome,
+) -> Result<(), InferError> {
+    match seen {
+        None => back.lose_face(out.timestamp_us),
+        Some(seen) => {
+            if !back.estimate(seen, left, right, out)? {
+                front.lose_right_view();
             }
         }
-        let switch_to = scan.and_then(|scan| self.primary_elsewhere(scan));
-        out.switched = switch_to.is_some();
-        if out.switched {
-            self.gaze.forget_kept_run();
-            self.matcher.forget_depth();
-        }
-        let start = Instant::now();
-        let [vl, vr] = &mut self.views;
-        let matching = switch_to.is_none() && self.config.right_eye == RightEye::EpipolarMatch;
-        let (l, r) = match switch_to {
-            Some((fl, fr)) => rayon::join(|| vl.start_tracking(left, &fl), || vr.start_tracking(right, &fr)),
-            None if matching => (vl.track(left), Ok(true)),
-            None => rayon::join(|| vl.track(left), || vr.track(right)),
-        };
-        let tracked = l? && r?;
-        self.right_midpoint = match (tracked, matching) {
-            (false, _) => None,
-            (true, false) => Some(vr.landmarks.eye_midpoint()),
-            (true, true) => {
-                let lm = &vl.landmarks;
-                let corners = [
-                    LEFT_IMAGE_EYE[0],
-                    LEFT_IMAGE_EYE[1],
-                    RIGHT_IMAGE_EYE[0],
-                    RIGHT_IMAGE_EYE[1],
-                ]
-                .map(|i| lm.pixel(i));
-                let found =
-                    self.matcher
-                        .eye_midpoint(&self.calib.rig, left, right, &lm.eye_midpoint(), &corners);
-                if found.is_none() {
-                    // No trustworthy match: this frame has no head point, the next detects.
-                    vr.tracking = None;
-                }
-                found
-            }
-        };
-        out.times.landmarks_us = micros(start);
-        self.frames_since_detection += 1;
-        Ok(tracked)
     }
-
-    /// Counts the people a background scan found and returns the primary person's detections
-    /// when that is no longer the face being tracked.
-    fn primary_elsewhere(&mut self, scan: &Scan) -> Option<(Face, Face)> {
-        let tracked = self.views[0].tracking?;
-        let review = review(
-            scan,
-            &self.calib.rig,
-            &tracked,
-            self.config.primary,
-            self.config.max_epipolar_deg,
-        );
-        self.others = review.others;
-        review.switch_to
-    }
-
-    fn perceive_by_detection(
-        &mut self,
-        left: &RgbImage,
-        right: &RgbImage,
-        out: &mut FrameOutcome,
-    ) -> Result<bool, InferError> {
-        let _span = tracing::debug_span!("detect").entered();
-        out.detected = true;
-        self.frames_since_detection = 0;
-        let start = Instant::now();
-        let [vl, vr] = &mut self.views;
-        let (l, r) = rayon::join(|| vl.detect(left).map(|_| ()), || vr.detect(right).map(|_| ()));
-        l?;
-        r?;
-        out.times.detect_us = micros(start);
-        let dropped = self
-            .views
-            .iter()
-            .map(|v| v.detections.dropped())
-            .max()
-            .unwrap_or(0);
-        out.faces_dropped = dropped.min(usize::from(u8::MAX)) as u8;
-        let pairs = match_faces(
-            &self.calib.rig,
-            &self.views[0].detections,
-            &self.views[1].detections,
-            self.config.max_epipolar_deg,
-        );
-        self.others = pairs.len().saturating_sub(1).min(u8::MAX as usize) as u8;
-        let Some(best) = primary(&pairs, self.config.primary) else {
-            return Ok(false);
-        };
-        let (face_l, face_r) = (
-            self.views[0].detections[best.left],
-            self.views[1].detections[best.right],
-        );
-        let start = Instant::now();
-        let [vl, vr] = &mut self.views;
-        let (l, r) = rayon::join(
-            || vl.start_tracking(left, &face_l),
-            || vr.start_tracking(right, &face_r),
-        );
-        out.times.landmarks_us = micros(start);
-        let tracked = l? && r?;
-        self.right_midpoint = tracked.then(|| vr.landmarks.eye_midpoint());
-        self.matcher.forget_depth();
-        Ok(tracked)
-    }
-
-    fn lose_face(&mut self, out: &mut FrameOutcome) {
-        for v in &mut self.views {
-            v.tracking = None;
-        }
-        self.smoother.reset();
-        self.fixation.update(None, out.timestamp_us);
-        self.last_head_pose = None;
-        self.gaze.forget_kept_run();
-        out.others = self.others;
-    }
-
-    fn estimate(&mut self, left: &RgbImage, out: &mut FrameOutcome) -> Result<(), InferError> {
-        let _span = tracing::debug_span!("gaze_and_geometry").entered();
-        let start = Instant::now();
-        let Some(head) = self.head_point(out) else {
-            return Ok(());
-        };
-        let pose = self.fit_head_pose();
-        out.times.geometry_us = micros(start);
-        let Some(direction) = self.gaze_direction(left, pose, out)? else {
-            return Ok(());
-        };
-        let start = Instant::now();
-        let direction = match &self.user_calibration {
-            Some(user) => user.apply(&direction, &head.point),
-            None => direction,
-        };
-        out.direction = Some(direction);
-        // The person's own recorded glance when the calibration has one, else the ray's geometry.
-        out.looking_at_robot = self
-            .user_calibration
-            .as_ref()
-            .and_then(|user| user.looks_at_robot(&direction, &head.point))
-            .unwrap_or_else(|| {
-                passes_near(
-                    &head.point,
-                    &direction,
-                    &self.calib.rig.right_centre(),
-                    self.config.robot_radius_mm,
-                )
-            });
-        self.table_hit(&head, direction, out);
-        if out.looking_at_robot {
-            // Looking at the robot is looking at no cell; the hit point stays for the record.
-            out.cell = None;
-            out.near_cell = false;
-        }
-        out.fixation = self.fixation.update(out.cell, out.timestamp_us);
-        out.times.geometry_us += micros(start);
-        Ok(())
-    }
-
-    /// The paper's head point: the eye midpoint, triangulated; `None` (invalid geometry) when
-    /// the two eyes' midpoints do not agree within the configured reprojection bound.
-    fn head_point(&mut self, out: &mut FrameOutcome) -> Option<Triangulation> {
-        let left = self.views[0].landmarks.eye_midpoint();
-        let head = self
-            .right_midpoint
-            .and_then(|right| self.calib.rig.triangulate_pixels(&left, &right).ok())
-            .filter(|t| t.rms_error_px() <= self.config.max_triangulation_px);
-        match &head {
-            Some(head) => out.head = Some(head.point),
-            None => {
-                out.invalid_geometry = true;
-                self.smoother.reset();
-            }
-        }
-        head
-    }
-
-    /// Head pose from the left eye's landmarks, started from the last frame's pose.
-    fn fit_head_pose(&self) -> Result<PoseFit, GeometryError> {
-        let landmarks = &self.views[0].landmarks;
-        head_pose::estimate(
-            &self.calib.rig.left,
-            &self.face_model,
-            landmarks,
-            self.last_head_pose.as_ref(),
-        )
-    }
-
-    /// The gaze network's direction (left camera frame) for a head pose; `None` (invalid
-    /// geometry) without a pose or when the face's crop cannot be normalised.
-    fn gaze_direction(
-        &mut self,
-        left: &RgbImage,
-        pose: Result<PoseFit, GeometryError>,
-        out: &mut FrameOutcome,
-    ) -> Result<Option<Vector3<f64>>, InferError> {
-        let pose = match pose {
-            Ok(pose) => match head_pose::implausibility(&pose, &self.views[0].landmarks) {
-                None => pose,
-                Some(why) => {
-                    tracing::debug!(%why, "face mesh rejected");
-                    out.implausible_face = true;
-                    out.invalid_geometry = true;
-                    self.last_head_pose = None;
-                    self.gaze.forget_kept_run();
-                    return Ok(None);
-                }
-            },
-            Err(_) => {
-                out.invalid_geometry = true;
-                self.last_head_pose = None;
-                self.gaze.forget_kept_run();
-                return Ok(None);
-            }
-        };
-        self.last_head_pose = Some(pose.camera_from_object);
-        let start = Instant::now();
-        let (gaze, face_model, camera) = (&mut self.gaze, &self.face_model, &self.calib.rig.left);
-        let reuse = self.gaze_reuse.as_ref().map(|policy| ReuseFrame {
-            policy,
-            timestamp_us: out.timestamp_us,
-        });
-        let gaze =
-            gaze.estimate_or_reuse(left, camera, face_model, &pose.camera_from_object, reuse.as_ref())?;
-        out.times.gaze_us = micros(start);
-        out.gaze_change = self.gaze.last_change();
-        match &gaze {
-            Some(g) => out.gaze_reused = g.reused,
-            None => out.invalid_geometry = true,
-        }
-        Ok(gaze.map(|g| g.direction.into_inner()))
-    }
-
-    /// The gaze ray from `head` cut with the table: the smoothed hit, its cell and the
-    /// confidence; off the table (smoother reset) when the ray misses the plane.
-    fn table_hit(&mut self, head: &Triangulation, direction: Vector3<f64>, out: &mut FrameOutcome) {
-        let ray = Ray {
-            origin: head.point,
-            direction,
-        };
-        let Ok(hit) = self.calib.table.intersect(&ray) else {
-            out.off_table = true;
-            self.smoother.reset();
-            return;
-        };
-        out.raw_hit = Some(hit.table);
-        let (smoothed, speed) = self.smoother.filter(hit.table, out.timestamp_us);
-        out.hit = Some(smoothed);
-        let grid = &self.calib.grid;
-        let named = grid.nearest_target(&smoothed, self.config.cell_reach_mm);
-        out.cell = named.map(|t| t.number);
-        out.near_cell = named.is_some_and(|t| !t.on_square());
-        out.off_table = named.is_none();
-        // A hit beside its cell is as close to flipping as one on an edge.
-        let edge_margin = match named {
-            Some(t) if t.on_square() => grid.distance_to_cell_edge(&smoothed).unwrap_or(0.0),
-            _ => 0.0,
-        } / (grid.square_mm / 2.0);
-        let presence = self
-            .views
-            .iter()
-            .map(|v| v.landmarks.presence as f64)
-            .fold(1.0, f64::min);
-        out.confidence = confidence(&Evidence {
-            presence,
-            triangulation_px: head.rms_error_px(),
-            edge_margin,
-            speed_mm_s: speed,
-        });
-    }
+    Ok(())
 }
 
 /// Single-thread run time below which the gaze network is never split (see [`threads_pay`]).
@@ -574,13 +249,3 @@ fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
     pays
 }
 
-/// Whether the ray from `origin` along `direction` passes within `radius` of either eye (the left
-/// eye is the origin of the frame) in front of the head.
-fn passes_near(origin: &Point3<f64>, direction: &Vector3<f64>, right_eye: &Point3<f64>, radius: f64) -> bool {
-    let d = direction.normalize();
-    [Point3::origin(), *right_eye].iter().any(|eye| {
-        let to_eye = eye - origin;
-        let along = to_eye.dot(&d);
-        along > 0.0 && (to_eye - d * along).norm() <= radius
-    })
-}
