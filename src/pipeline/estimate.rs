@@ -24,6 +24,9 @@ use crate::vision::{
 use nalgebra::{Point2, Point3, Vector3};
 use std::time::Instant;
 
+/// A frame's gaze direction and the right view's eye midpoint, each `None` when not found.
+type GazeAndMatch = (Option<Vector3<f64>>, Option<Point2<f64>>);
+
 pub struct Estimator {
     config: PipelineConfig,
     calib: Calibration,
@@ -228,7 +231,7 @@ impl Estimator {
         right: &RgbImage,
         pose: Option<&PoseFit>,
         out: &mut FrameOutcome,
-    ) -> Result<(Option<Vector3<f64>>, Option<Point2<f64>>), InferError> {
+    ) -> Result<GazeAndMatch, InferError> {
         let Self {
             gaze,
             gaze_reuse,
