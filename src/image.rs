@@ -186,9 +186,16 @@ mod tests {
         }
         for (x, y) in [(0.0, 0.0), (3.99, 2.5), (1.25, 2.999), (2.0, 1.0)] {
             assert!(img.holds_quad(x, y));
-            assert_eq!(Some(img.sample_inside(x, y)), img.sample_bilinear(x, y), "at ({x}, {y})");
+            assert_eq!(
+                Some(img.sample_inside(x, y)),
+                img.sample_bilinear(x, y),
+                "at ({x}, {y})"
+            );
         }
-        assert!(!img.holds_quad(4.0, 1.0), "the last column has no right neighbour");
+        assert!(
+            !img.holds_quad(4.0, 1.0),
+            "the last column has no right neighbour"
+        );
         assert!(!img.holds_quad(1.0, 3.0), "nor the last row a lower one");
         assert!(!img.holds_quad(f64::NAN, 1.0));
     }

@@ -73,12 +73,15 @@ impl Recorder {
 }
 
 /// A pipeline whose freshness bound no test frame can miss, so timing on a busy machine does not
-/// decide what is sent (the stale test sets its own).
-fn patient_pipeline() -> nico_gaze::pipeline::GazePipeline {
+/// decide what is sent (the stale test sets its own); its loop runs frames in turn, or with one
+/// frame's estimation beside the next one's perception (`overlap`, the light profile's default;
+/// tests/runner_overlap.rs has what differs).
+fn patient_pipeline(overlap: bool) -> nico_gaze::pipeline::GazePipeline {
     pipeline_with(PipelineConfig {
         models_dir: repo().join("models"),
         profile: Profile::Light,
         max_age_ms: 60_000,
+        overlap_frames: Some(overlap),
         ..PipelineConfig::default()
     })
 }
@@ -115,19 +118,21 @@ fn results_older_than_the_freshness_bound_are_sent_flagged_stale() {
 
 #[test]
 fn fresh_results_are_not_flagged_stale() {
-    let mut p = patient_pipeline();
-    let mut source = MemorySource::new(replay_frames(2), 30.0).with_limit(2);
-    let mut sink = Recorder::default();
-    run(
-        &mut p,
-        &mut source,
-        &mut sink,
-        &AtomicBool::new(false),
-        every_frame_status(),
-    )
-    .unwrap();
-    assert_eq!(sink.gaze().count(), 2);
-    assert!(sink.gaze().all(|g| !g.flags.contains(GazeFlags::STALE)));
+    for overlap in [false, true] {
+        let mut p = patient_pipeline(overlap);
+        let mut source = MemorySource::new(replay_frames(2), 30.0).with_limit(2);
+        let mut sink = Recorder::default();
+        run(
+            &mut p,
+            &mut source,
+            &mut sink,
+            &AtomicBool::new(false),
+            every_frame_status(),
+        )
+        .unwrap();
+        assert_eq!(sink.gaze().count(), 2);
+        assert!(sink.gaze().all(|g| !g.flags.contains(GazeFlags::STALE)));
+    }
 }
 
 /// An unpaced replay: frames stamped on a virtual timeline (k / fps from a start), not live.
@@ -150,121 +155,129 @@ impl FrameSource for Unpaced {
 
 #[test]
 fn an_unpaced_replay_stamps_status_on_the_gaze_timeline() {
-    let mut p = patient_pipeline();
-    // 1000 fps virtual: the timeline runs far ahead of the real processing time.
-    let start = 5_000_000;
-    let mut source = Unpaced(MemorySource::starting_at(replay_frames(2), 1000.0, start).with_limit(4));
-    let mut sink = Recorder::default();
-    run(
-        &mut p,
-        &mut source,
-        &mut sink,
-        &AtomicBool::new(false),
-        every_frame_status(),
-    )
-    .unwrap();
-    let gaze: Vec<u64> = sink.gaze().map(|g| g.timestamp_us).collect();
-    assert_eq!(gaze, [start, start + 1000, start + 2000, start + 3000]);
-    // Each status follows a gaze message and carries that frame's time: one clock on the wire.
-    let mut last_gaze = None;
-    for msg in &sink.messages {
-        match msg {
-            Message::Gaze(g) => last_gaze = Some(g.timestamp_us),
-            Message::Status(s) => {
-                if let Some(t) = last_gaze {
-                    assert_eq!(s.timestamp_us, t, "status {} off the gaze clock", s.seq);
+    for overlap in [false, true] {
+        let mut p = patient_pipeline(overlap);
+        // 1000 fps virtual: the timeline runs far ahead of the real processing time.
+        let start = 5_000_000;
+        let mut source = Unpaced(MemorySource::starting_at(replay_frames(2), 1000.0, start).with_limit(4));
+        let mut sink = Recorder::default();
+        run(
+            &mut p,
+            &mut source,
+            &mut sink,
+            &AtomicBool::new(false),
+            every_frame_status(),
+        )
+        .unwrap();
+        let gaze: Vec<u64> = sink.gaze().map(|g| g.timestamp_us).collect();
+        assert_eq!(gaze, [start, start + 1000, start + 2000, start + 3000]);
+        // Each status follows a gaze message and carries that frame's time: one clock on the wire.
+        let mut last_gaze = None;
+        for msg in &sink.messages {
+            match msg {
+                Message::Gaze(g) => last_gaze = Some(g.timestamp_us),
+                Message::Status(s) => {
+                    if let Some(t) = last_gaze {
+                        assert_eq!(s.timestamp_us, t, "status {} off the gaze clock", s.seq);
+                    }
                 }
             }
         }
+        assert!(sink.statuses().count() >= 4);
     }
-    assert!(sink.statuses().count() >= 4);
 }
 
 #[test]
 fn a_lost_camera_keeps_heartbeats_going_with_its_health_flag() {
-    let mut p = patient_pipeline();
-    let config = FaultConfig {
-        disconnect: 0.5,
-        disconnect_calls: 2,
-        ..FaultConfig::default()
-    };
-    let mut source =
-        FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(6), config, 7).unwrap();
-    let mut sink = Recorder::default();
-    let stats = run(
-        &mut p,
-        &mut source,
-        &mut sink,
-        &AtomicBool::new(false),
-        every_frame_status(),
-    )
-    .unwrap();
-    assert!(
-        stats.capture_reconnects >= 2,
-        "{} reconnects",
-        stats.capture_reconnects
-    );
-    assert_eq!(
-        stats.frames, 6,
-        "every frame after the reconnects is still processed"
-    );
-    let reconnecting = sink
-        .statuses()
-        .filter(|s| s.health.contains(HealthFlags::CAMERA_RECONNECTING))
-        .count();
-    assert!(
-        reconnecting >= 2,
-        "{reconnecting} heartbeats flagged the lost camera"
-    );
-    assert!(sink.statuses().any(|s| s.health.contains(HealthFlags::CAMERA_OK)));
+    for overlap in [false, true] {
+        let mut p = patient_pipeline(overlap);
+        let config = FaultConfig {
+            disconnect: 0.5,
+            disconnect_calls: 2,
+            ..FaultConfig::default()
+        };
+        let mut source =
+            FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(6), config, 7).unwrap();
+        let mut sink = Recorder::default();
+        let stats = run(
+            &mut p,
+            &mut source,
+            &mut sink,
+            &AtomicBool::new(false),
+            every_frame_status(),
+        )
+        .unwrap();
+        assert!(
+            stats.capture_reconnects >= 2,
+            "{} reconnects",
+            stats.capture_reconnects
+        );
+        assert_eq!(
+            stats.frames, 6,
+            "every frame after the reconnects is still processed"
+        );
+        let reconnecting = sink
+            .statuses()
+            .filter(|s| s.health.contains(HealthFlags::CAMERA_RECONNECTING))
+            .count();
+        assert!(
+            reconnecting >= 2,
+            "{reconnecting} heartbeats flagged the lost camera"
+        );
+        assert!(sink.statuses().any(|s| s.health.contains(HealthFlags::CAMERA_OK)));
+    }
 }
 
 #[test]
 fn corrupt_and_truncated_frames_are_skipped_and_counted() {
-    let mut p = patient_pipeline();
-    let config = FaultConfig {
-        truncate: 0.4,
-        ..FaultConfig::default()
-    };
-    let mut source =
-        FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(8), config, 3).unwrap();
-    let mut sink = Recorder::default();
-    let stats = run(
-        &mut p,
-        &mut source,
-        &mut sink,
-        &AtomicBool::new(false),
-        RunOptions::default(),
-    )
-    .unwrap();
-    assert!(stats.capture_skipped >= 1, "nothing was truncated with this seed");
-    // Each of the 8 source pairs is either processed or skipped, and every processed one is sent.
-    assert_eq!(stats.frames + stats.capture_skipped, 8);
-    assert_eq!(stats.sent, stats.frames);
+    for overlap in [false, true] {
+        let mut p = patient_pipeline(overlap);
+        let config = FaultConfig {
+            truncate: 0.4,
+            ..FaultConfig::default()
+        };
+        let mut source =
+            FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(8), config, 3).unwrap();
+        let mut sink = Recorder::default();
+        let stats = run(
+            &mut p,
+            &mut source,
+            &mut sink,
+            &AtomicBool::new(false),
+            RunOptions::default(),
+        )
+        .unwrap();
+        assert!(stats.capture_skipped >= 1, "nothing was truncated with this seed");
+        // Each of the 8 source pairs is either processed or skipped, and every processed one is sent.
+        assert_eq!(stats.frames + stats.capture_skipped, 8);
+        assert_eq!(stats.sent, stats.frames);
+    }
 }
 
 #[test]
 fn a_refused_serial_write_is_dropped_not_queued() {
-    let mut p = patient_pipeline();
-    let mut source = MemorySource::new(replay_frames(2), 30.0).with_limit(6);
-    let mut sink = Recorder {
-        refuse: 0..3,
-        ..Recorder::default()
-    };
-    let options = RunOptions {
-        max_frames: None,
-        status_every: Duration::from_secs(3600),
-    };
-    let stats = run(&mut p, &mut source, &mut sink, &AtomicBool::new(false), options).unwrap();
-    assert_eq!((stats.frames, stats.sink_errors, stats.sent), (6, 3, 3));
-    let sent: Vec<u32> = sink.gaze().map(|g| g.seq).collect();
-    // The refused messages (seq 0, 1, 2) never arrive later; the link carries on with fresh ones.
-    assert_eq!(sent, [3, 4, 5]);
+    for overlap in [false, true] {
+        let mut p = patient_pipeline(overlap);
+        let mut source = MemorySource::new(replay_frames(2), 30.0).with_limit(6);
+        let mut sink = Recorder {
+            refuse: 0..3,
+            ..Recorder::default()
+        };
+        let options = RunOptions {
+            max_frames: None,
+            status_every: Duration::from_secs(3600),
+        };
+        let stats = run(&mut p, &mut source, &mut sink, &AtomicBool::new(false), options).unwrap();
+        assert_eq!((stats.frames, stats.sink_errors, stats.sent), (6, 3, 3));
+        let sent: Vec<u32> = sink.gaze().map(|g| g.seq).collect();
+        // The refused messages (seq 0, 1, 2) never arrive later; the link carries on with fresh ones.
+        assert_eq!(sent, [3, 4, 5]);
+    }
 }
 
 #[test]
 fn stop_ends_the_run_after_the_current_frame() {
-    let mut p = patient_pipeline();
+    let mut p = patient_pipeline(false);
     let stop = Arc::new(AtomicBool::new(false));
     let mut source = MemorySource::new(replay_frames(2), 30.0);
     let mut sink = Recorder {
@@ -278,7 +291,7 @@ fn stop_ends_the_run_after_the_current_frame() {
 
 #[test]
 fn frames_of_another_size_than_the_calibration_are_refused() {
-    let mut p = patient_pipeline();
+    let mut p = patient_pipeline(false);
     let stop = AtomicBool::new(false);
     let mut source = MemorySource::new(vec![nico_gaze::capture::StereoFrame::new(640, 360)], 30.0);
     let mut sink = Recorder::default();
@@ -335,7 +348,7 @@ impl CellSink for Wire {
 /// crate's own parser, the statuses say down and reconnecting during the outage and up after it.
 #[test]
 fn heartbeats_on_the_wire_follow_a_camera_outage_and_its_recovery() {
-    let mut p = patient_pipeline();
+    let mut p = patient_pipeline(false);
     let plugged = Arc::new(AtomicBool::new(false));
     let stop = Arc::new(AtomicBool::new(false));
     let frames = replay_frames(2);
@@ -423,27 +436,28 @@ fn heartbeats_on_the_wire_follow_a_camera_outage_and_its_recovery() {
 /// gaze send had said. Now each status says whether the send before it got through.
 #[test]
 fn serial_health_follows_every_send() {
-    let mut p = patient_pipeline();
-    let stop = Arc::new(AtomicBool::new(false));
-    let always_gone = FaultConfig {
-        disconnect: 1.0,
-        ..FaultConfig::default()
-    };
-    let mut source = FaultInjector::new(MemorySource::new(replay_frames(1), 30.0), always_gone, 1).unwrap();
-    let mut sink = Recorder {
-        refuse: 2..4,
-        stop_after_attempts: Some((7, Arc::clone(&stop))),
-        ..Recorder::default()
-    };
-    let stats = run(&mut p, &mut source, &mut sink, &stop, every_frame_status()).unwrap();
-    let got: Vec<(u32, bool)> = sink
-        .statuses()
-        .map(|s| (s.seq, s.health.contains(HealthFlags::SERIAL_OK)))
-        .collect();
-    assert_eq!(got, [(0, true), (1, true), (4, false), (5, true), (6, true)]);
-    assert_eq!(stats.sink_errors, 2);
-    assert!(sink
-        .statuses()
-        .all(|s| !s.health.contains(HealthFlags::CAMERA_OK)
+    for overlap in [false, true] {
+        let mut p = patient_pipeline(overlap);
+        let stop = Arc::new(AtomicBool::new(false));
+        let always_gone = FaultConfig {
+            disconnect: 1.0,
+            ..FaultConfig::default()
+        };
+        let mut source =
+            FaultInjector::new(MemorySource::new(replay_frames(1), 30.0), always_gone, 1).unwrap();
+        let mut sink = Recorder {
+            refuse: 2..4,
+            stop_after_attempts: Some((7, Arc::clone(&stop))),
+            ..Recorder::default()
+        };
+        let stats = run(&mut p, &mut source, &mut sink, &stop, every_frame_status()).unwrap();
+        let got: Vec<(u32, bool)> = sink
+            .statuses()
+            .map(|s| (s.seq, s.health.contains(HealthFlags::SERIAL_OK)))
+            .collect();
+        assert_eq!(got, [(0, true), (1, true), (4, false), (5, true), (6, true)]);
+        assert_eq!(stats.sink_errors, 2);
+        assert!(sink.statuses().all(|s| !s.health.contains(HealthFlags::CAMERA_OK)
             && s.health.contains(HealthFlags::CAMERA_RECONNECTING)));
+    }
 }

@@ -111,7 +111,15 @@ impl Variant {
         } else {
             "no gaze reuse"
         };
-        format!("{} worker(s), {tracking}, {gaze}, {reuse}", config.workers)
+        let overlap = if config.overlaps_frames() {
+            "frames overlapped, "
+        } else {
+            ""
+        };
+        format!(
+            "{} worker(s), {tracking}, {gaze}, {overlap}{reuse}",
+            config.workers
+        )
     }
 }
 

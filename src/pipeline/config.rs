@@ -119,6 +119,11 @@ pub struct PipelineConfig {
     /// Least normalised cross-correlation an epipolar match must reach; below it the frame has
     /// no head point and the next one detects afresh.
     pub min_match_correlation: f64,
+    /// Run one frame's estimation (gaze, geometry, sending) beside the next frame's capture and
+    /// perception on the two workers: more frames a second when the loop is behind the camera,
+    /// each still sent as soon as it is done (`pipeline::runner`). Unset: the profile's choice
+    /// ([`PipelineConfig::overlaps_frames`]).
+    pub overlap_frames: Option<bool>,
 }
 
 impl Default for PipelineConfig {
@@ -159,6 +164,7 @@ impl Default for PipelineConfig {
             // stream's truth, 6–7 ms less CPU a frame (docs/PERFORMANCE.md).
             right_eye: RightEye::EpipolarMatch,
             min_match_correlation: 0.8,
+            overlap_frames: None,
         }
     }
 }
@@ -167,6 +173,14 @@ impl PipelineConfig {
     /// Whether the periodic full-frame scan runs on the scout thread.
     pub fn scans_in_background(&self) -> bool {
         self.tracking && self.redetect_every > 0 && self.background_scan
+    }
+
+    /// Whether the live loop overlaps consecutive frames: as set, else for the light profile
+    /// only. Its halves are alike (perception ~5 ms, estimation ~3 ms: 127 → 171 fps unpaced,
+    /// docs/PERFORMANCE.md); the accurate profile's estimation takes both cores for its gaze
+    /// network, and a perception beside it only delays that (20 Hz p50 35 → 37 ms).
+    pub fn overlaps_frames(&self) -> bool {
+        self.overlap_frames.unwrap_or(self.profile == Profile::Light)
     }
 
     /// The defaults with `profile`: what a command starts from before a settings file or flags.

@@ -43,7 +43,12 @@ pub struct Estimator {
 }
 
 impl Estimator {
-    pub fn new(config: PipelineConfig, calib: Calibration, gaze: GazeEstimator, face_model: FaceModel) -> Self {
+    pub fn new(
+        config: PipelineConfig,
+        calib: Calibration,
+        gaze: GazeEstimator,
+        face_model: FaceModel,
+    ) -> Self {
         Self {
             smoother: match config.smoother {
                 SmootherKind::OneEuro => Smoother::OneEuro(OneEuro2::new(
@@ -271,7 +276,13 @@ impl Estimator {
 
     /// The gaze ray from `head` cut with the table: the smoothed hit, its cell and the
     /// confidence; off the table (smoother reset) when the ray misses the plane.
-    fn table_hit(&mut self, head: &Triangulation, direction: Vector3<f64>, presence: f32, out: &mut FrameOutcome) {
+    fn table_hit(
+        &mut self,
+        head: &Triangulation,
+        direction: Vector3<f64>,
+        presence: f32,
+        out: &mut FrameOutcome,
+    ) {
         let ray = Ray {
             origin: head.point,
             direction,
@@ -324,7 +335,6 @@ fn run_gaze(
     }
     Ok(found.map(|g| g.direction.into_inner()))
 }
-
 
 /// Whether the ray from `origin` along `direction` passes within `radius` of either eye (the left
 /// eye is the origin of the frame) in front of the head.

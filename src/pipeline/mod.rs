@@ -2,8 +2,8 @@
 //! stereo head point, gaze, ray ∩ table, the temporal layer, and the loop that drives them.
 
 pub mod config;
-pub mod models;
 pub mod estimate;
+pub mod models;
 pub mod perceive;
 pub mod perception;
 pub mod runner;

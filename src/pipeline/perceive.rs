@@ -47,7 +47,12 @@ pub(crate) fn micros(since: Instant) -> u32 {
 }
 
 impl Perceiver {
-    pub fn new(config: PipelineConfig, rig: StereoRig, views: [ViewPerception; 2], scout: Option<Scout>) -> Self {
+    pub fn new(
+        config: PipelineConfig,
+        rig: StereoRig,
+        views: [ViewPerception; 2],
+        scout: Option<Scout>,
+    ) -> Self {
         Self {
             config,
             rig,

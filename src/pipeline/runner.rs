@@ -2,7 +2,7 @@
 //! Results older than the freshness bound are sent flagged `stale`; a camera or serial fault
 //! never stops the loop, only `stop`, the end of a recording, or a fatal source error do.
 
-use super::{stats::LatencyWindow, tracker::FrameOutcome, GazePipeline};
+use super::{perceive::Perceived, stats::LatencyWindow, tracker::FrameOutcome, GazePipeline};
 use crate::capture::{CaptureError, FrameSource, Recovery, SourceHealth, StereoFrame};
 use crate::clock::{duration_us, monotonic_us};
 use crate::infer::InferError;
@@ -324,6 +324,141 @@ pub fn run_with_hook(
     pipeline.with_workers(|pipeline| run_on_workers(pipeline, source, sink, stop, options, hook))
 }
 
+/// What the loop carries from frame to frame: counters, the heartbeat, the wire's sequence and
+/// clock.
+struct LoopState {
+    stats: RunStats,
+    heartbeat: Heartbeat,
+    gaze_seq: u32,
+    max_age_us: u64,
+    live: bool,
+    /// The clock of every timestamp on the wire: the monotonic clock, or for an unpaced replay
+    /// its virtual timeline, on which "now" is the capture time of the latest frame sent (the
+    /// start before any), so a status is never ahead of the gaze messages before it.
+    latest_capture_us: Option<u64>,
+}
+
+/// A frame received: when, and how old it already was.
+#[derive(Clone, Copy)]
+struct Receipt {
+    received_us: u64,
+    age_us: u64,
+}
+
+impl Receipt {
+    /// Received now, a frame captured at `timestamp_us`.
+    fn at(live: bool, timestamp_us: u64) -> Self {
+        let received_us = monotonic_us();
+        Self {
+            received_us,
+            age_us: age_at_receipt(live, timestamp_us, received_us),
+        }
+    }
+}
+
+/// What the loop does after a capture error.
+enum AfterCaptureError {
+    Continue,
+    End,
+}
+
+impl LoopState {
+    fn new(options: &RunOptions, max_age_ms: u64, live: bool) -> Self {
+        let started_us = monotonic_us();
+        Self {
+            stats: RunStats {
+                started_us,
+                ..RunStats::default()
+            },
+            heartbeat: Heartbeat::new(options.status_every, started_us),
+            gaze_seq: 0,
+            max_age_us: max_age_ms.saturating_mul(1000),
+            live,
+            latest_capture_us: None,
+        }
+    }
+
+    /// A pair arrived.
+    fn note_pair(&mut self) {
+        self.heartbeat.on_pair();
+    }
+
+    /// Counts a processed frame and sends its gaze message (a stale one flagged).
+    fn deliver(
+        &mut self,
+        outcome: &FrameOutcome,
+        receipt: Receipt,
+        sink: &mut (dyn CellSink + Send),
+        hook: &mut (dyn FrameHook + Send),
+    ) {
+        count_outcome(&mut self.stats, outcome);
+        self.latest_capture_us = Some(outcome.timestamp_us);
+        let latency = receipt.age_us + monotonic_us().saturating_sub(receipt.received_us);
+        // The freshness bound is about real time: a frame from an unpaced replay, stamped on its
+        // own virtual timeline, is never too old. A stale result still goes out, flagged, so the
+        // controller sees every processed capture and decides itself.
+        let stale = self.live && latency > self.max_age_us;
+        if stale {
+            self.stats.stale += 1;
+            tracing::debug!(latency_us = latency, "stale result, sent flagged");
+        }
+        let message = gaze_message(outcome, self.gaze_seq, stale);
+        self.gaze_seq = self.gaze_seq.wrapping_add(1);
+        let sent = sink.send(&message);
+        self.heartbeat.on_send(sent.is_ok());
+        match sent {
+            Ok(()) => {
+                self.stats.sent += 1;
+                let latency = receipt.age_us + monotonic_us().saturating_sub(receipt.received_us);
+                self.stats.end_to_end.push(latency.min(u32::MAX as u64) as u32);
+            }
+            Err(e) => {
+                self.stats.sink_errors += 1;
+                tracing::debug!(error = %crate::error_chain::Chain(&e), "sink refused a message; nothing is queued");
+            }
+        }
+        hook.frame_done(monotonic_us());
+    }
+
+    fn capture_failed(
+        &mut self,
+        e: CaptureError,
+        pipeline: &mut GazePipeline,
+    ) -> Result<AfterCaptureError, RunError> {
+        self.heartbeat.on_capture_error(&e);
+        match e.recovery() {
+            Recovery::Skip => {
+                self.stats.capture_skipped += 1;
+                tracing::debug!(error = %crate::error_chain::Chain(&e), "frame skipped");
+            }
+            Recovery::Reconnect => {
+                self.stats.capture_reconnects += 1;
+                pipeline.reset();
+                tracing::warn!(error = %crate::error_chain::Chain(&e), "camera lost; reopening with backoff");
+            }
+            Recovery::End => return Ok(AfterCaptureError::End),
+            Recovery::Fatal => return Err(RunError::Source(e)),
+        }
+        Ok(AfterCaptureError::Continue)
+    }
+
+    fn poll_heartbeat(&mut self, source: &(dyn FrameSource + Send), sink: &mut (dyn CellSink + Send)) {
+        let now = monotonic_us();
+        let stamp = if self.live {
+            now
+        } else {
+            self.latest_capture_us.unwrap_or(self.stats.started_us)
+        };
+        self.heartbeat.poll(now, stamp, source, &mut self.stats, sink);
+    }
+
+    fn finish(mut self, source: &(dyn FrameSource + Send)) -> RunStats {
+        self.stats.finished_us = monotonic_us();
+        self.heartbeat.observe(source, &mut self.stats);
+        self.stats
+    }
+}
+
 fn run_on_workers(
     pipeline: &mut GazePipeline,
     source: &mut (dyn FrameSource + Send),
@@ -332,84 +467,140 @@ fn run_on_workers(
     options: RunOptions,
     hook: &mut (dyn FrameHook + Send),
 ) -> Result<RunStats, RunError> {
+    if pipeline.config().overlaps_frames() {
+        return run_overlapped(pipeline, source, sink, stop, options, hook);
+    }
     let (w, h) = source.dimensions();
     let mut frame = StereoFrame::new(w, h);
-    let mut stats = RunStats {
-        started_us: monotonic_us(),
-        ..RunStats::default()
-    };
-    let max_age_us = pipeline.config().max_age_ms.saturating_mul(1000);
-    let mut gaze_seq = 0u32;
-    let mut heartbeat = Heartbeat::new(options.status_every, stats.started_us);
-    let live = source.is_live();
-    // The clock of every timestamp on the wire: the monotonic clock, or for an unpaced replay its
-    // virtual timeline, on which "now" is the latest frame's capture time (the start before any).
-    let mut latest_capture_us: Option<u64> = None;
-    while !stop.load(Ordering::Relaxed) && options.max_frames.is_none_or(|m| stats.frames < m) {
+    let mut state = LoopState::new(&options, pipeline.config().max_age_ms, source.is_live());
+    while !stop.load(Ordering::Relaxed) && options.max_frames.is_none_or(|m| state.stats.frames < m) {
         match source.next_pair(&mut frame) {
             Ok(()) => {
-                heartbeat.on_pair();
-                latest_capture_us = Some(frame.timestamp_us);
-                let received = monotonic_us();
-                let age = age_at_receipt(live, frame.timestamp_us, received);
+                state.note_pair();
+                let receipt = Receipt::at(state.live, frame.timestamp_us);
                 let outcome = pipeline.process(&frame.left, &frame.right, frame.timestamp_us)?;
-                count_outcome(&mut stats, &outcome);
-                let latency = age + monotonic_us().saturating_sub(received);
-                // The freshness bound is about real time: a frame from an unpaced replay, stamped
-                // on its own virtual timeline, is never too old. A stale result still goes out,
-                // flagged, so the controller sees every processed capture and decides itself.
-                let stale = live && latency > max_age_us;
-                if stale {
-                    stats.stale += 1;
-                    tracing::debug!(latency_us = latency, "stale result, sent flagged");
-                }
-                let message = gaze_message(&outcome, gaze_seq, stale);
-                gaze_seq = gaze_seq.wrapping_add(1);
-                let sent = sink.send(&message);
-                heartbeat.on_send(sent.is_ok());
-                match sent {
-                    Ok(()) => {
-                        stats.sent += 1;
-                        stats.end_to_end.push(
-                            (age + monotonic_us().saturating_sub(received)).min(u32::MAX as u64) as u32,
-                        );
-                    }
-                    Err(e) => {
-                        stats.sink_errors += 1;
-                        tracing::debug!(error = %crate::error_chain::Chain(&e), "sink refused a message; nothing is queued");
-                    }
-                }
-                hook.frame_done(monotonic_us());
+                state.deliver(&outcome, receipt, sink, hook);
             }
             Err(e) => {
-                let recovery = e.recovery();
-                heartbeat.on_capture_error(&e);
-                match recovery {
-                    Recovery::Skip => {
-                        stats.capture_skipped += 1;
-                        tracing::debug!(error = %crate::error_chain::Chain(&e), "frame skipped");
-                    }
-                    Recovery::Reconnect => {
-                        stats.capture_reconnects += 1;
-                        pipeline.reset();
-                        tracing::warn!(error = %crate::error_chain::Chain(&e), "camera lost; reopening with backoff");
-                    }
-                    Recovery::End => break,
-                    Recovery::Fatal => return Err(RunError::Source(e)),
+                if let AfterCaptureError::End = state.capture_failed(e, pipeline)? {
+                    break;
                 }
             }
         }
-        let now = monotonic_us();
-        let stamp = if live {
-            now
-        } else {
-            latest_capture_us.unwrap_or(stats.started_us)
-        };
-        heartbeat.poll(now, stamp, source, &mut stats, sink);
+        state.poll_heartbeat(source, sink);
     }
-    stats.finished_us = monotonic_us();
-    heartbeat.observe(source, &mut stats);
-    Ok(stats)
+    Ok(state.finish(source))
+}
+
+/// A frame perceived, waiting for its estimation on the next turn of the overlapped loop.
+struct InFlight {
+    outcome: FrameOutcome,
+    seen: Option<Perceived>,
+    receipt: Receipt,
+}
+
+/// What one turn's capture-and-perceive half brought. Held on the stack and moved once a turn:
+/// boxing the large variant would allocate every frame.
+#[allow(clippy::large_enum_variant)]
+enum Captured {
+    /// Nothing was asked for: the loop is winding down.
+    Nothing,
+    Failed(CaptureError),
+    Perceived(InFlight),
+}
+
+/// The loop with one frame's estimation beside the next frame's capture and perception, on
+/// the two workers (`PipelineConfig::overlap_frames`): throughput up to the slower half's
+/// rate instead of the whole frame's. Each frame's result is still sent the moment its own
+/// estimation ends. Two frame buffers take turns; a refused epipolar match makes the frame
+/// after the next one detect (the next is already perceived).
+fn run_overlapped(
+    pipeline: &mut GazePipeline,
+    source: &mut (dyn FrameSource + Send),
+    sink: &mut (dyn CellSink + Send),
+    stop: &AtomicBool,
+    options: RunOptions,
+    hook: &mut (dyn FrameHook + Send),
+) -> Result<RunStats, RunError> {
+    let (w, h) = source.dimensions();
+    let mut frames = [StereoFrame::new(w, h), StereoFrame::new(w, h)];
+    let mut state = LoopState::new(&options, pipeline.config().max_age_ms, source.is_live());
+    let live = state.live;
+    let mut in_flight: Option<InFlight> = None;
+    let mut ended = false;
+    // The buffer the next pair is captured into; the other holds the frame in flight.
+    let mut next = 0usize;
+    loop {
+        let started = state.stats.frames + u64::from(in_flight.is_some());
+        let capture =
+            !ended && !stop.load(Ordering::Relaxed) && options.max_frames.is_none_or(|m| started < m);
+        if !capture && in_flight.is_none() {
+            break;
+        }
+        let (front, back) = pipeline.halves();
+        let [f0, f1] = &mut frames;
+        let (into, held) = if next == 0 { (f0, &*f1) } else { (f1, &*f0) };
+        let landing = in_flight.take();
+        let src = &mut *source;
+        let (captured, concluded) = rayon::join(
+            || -> Result<Captured, InferError> {
+                if !capture {
+                    return Ok(Captured::Nothing);
+                }
+                if let Err(e) = src.next_pair(into) {
+                    return Ok(Captured::Failed(e));
+                }
+                let receipt = Receipt::at(live, into.timestamp_us);
+                let mut outcome = FrameOutcome {
+                    timestamp_us: into.timestamp_us,
+                    ..FrameOutcome::default()
+                };
+                let seen = front.perceive(&into.left, &into.right, &mut outcome)?;
+                Ok(Captured::Perceived(InFlight {
+                    outcome,
+                    seen,
+                    receipt,
+                }))
+            },
+            || -> Result<bool, InferError> {
+                let Some(InFlight {
+                    mut outcome,
+                    seen,
+                    receipt,
+                }) = landing
+                else {
+                    return Ok(true);
+                };
+                let right_found = match &seen {
+                    None => {
+                        back.lose_face(outcome.timestamp_us);
+                        true
+                    }
+                    Some(seen) => back.estimate(seen, &held.left, &held.right, &mut outcome)?,
+                };
+                state.deliver(&outcome, receipt, sink, hook);
+                Ok(right_found)
+            },
+        );
+        if !concluded? {
+            pipeline.halves().0.lose_right_view();
+        }
+        match captured? {
+            Captured::Nothing => {}
+            Captured::Failed(e) => {
+                if let AfterCaptureError::End = state.capture_failed(e, pipeline)? {
+                    ended = true;
+                }
+            }
+            Captured::Perceived(frame) => {
+                state.note_pair();
+                in_flight = Some(frame);
+                next = 1 - next;
+            }
+        }
+        state.poll_heartbeat(source, sink);
+    }
+    Ok(state.finish(source))
 }
 
 #[cfg(test)]

@@ -3,12 +3,8 @@
 //! networks allocate inside their engine, tract or rten (docs/PERFORMANCE.md).
 
 use super::{
-    config::PipelineConfig,
-    estimate::Estimator,
-    models::ModelSet,
-    perceive::Perceiver,
-    perception::ViewPerception,
-    scout::Scout,
+    config::PipelineConfig, estimate::Estimator, models::ModelSet, perceive::Perceiver,
+    perception::ViewPerception, scout::Scout,
 };
 use crate::calib::Calibration;
 use crate::image::RgbImage;
@@ -183,7 +179,14 @@ impl GazePipeline {
             ..FrameOutcome::default()
         };
         let seen = self.front.perceive(left, right, &mut out)?;
-        conclude(&mut self.back, &mut self.front, seen.as_ref(), left, right, &mut out)?;
+        conclude(
+            &mut self.back,
+            &mut self.front,
+            seen.as_ref(),
+            left,
+            right,
+            &mut out,
+        )?;
         Ok(out)
     }
 }
@@ -248,4 +251,3 @@ fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
     );
     pays
 }
-
