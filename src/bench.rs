@@ -276,11 +276,15 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for StampedOnDe
 /// A camera running at a fixed rate whose newest frame the loop takes: a loop that is early
 /// waits for the next tick; a late one gets the latest tick's frame (the ones between are
 /// dropped), stamped with that tick, so latency includes the wait in the camera's buffer.
+/// The frame is ready in a buffer of its own before the tick and handed over by swapping
+/// buffers, as [`crate::capture::latest::LatestFrame`] hands over a camera's frame: the copy out
+/// of the replay is the capture thread's work, not the loop's.
 struct PacedCamera<S> {
     inner: S,
     period_us: f64,
     start_us: Option<u64>,
     next_tick: u64,
+    staged: crate::capture::StereoFrame,
 }
 
 impl<S: crate::capture::FrameSource> crate::capture::FrameSource for PacedCamera<S> {
@@ -289,6 +293,9 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for PacedCamera
         out: &mut crate::capture::StereoFrame,
     ) -> Result<(), crate::capture::CaptureError> {
         use crate::clock::monotonic_us;
+        // The next frame is copied out of the replay before the wait (a loop that is late pays
+        // for it inside its latency: conservative).
+        self.inner.next_pair(&mut self.staged)?;
         let start = *self.start_us.get_or_insert_with(monotonic_us);
         let tick_at = |k: u64| start + (k as f64 * self.period_us) as u64;
         let now = monotonic_us();
@@ -299,7 +306,7 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for PacedCamera
         } else {
             latest
         };
-        self.inner.next_pair(out)?;
+        std::mem::swap(out, &mut self.staged);
         out.timestamp_us = tick_at(tick);
         self.next_tick = tick + 1;
         Ok(())
@@ -357,6 +364,7 @@ pub fn bench_pipeline(
     let memory = crate::capture::memory::MemorySource::new(frames, 30.0).with_limit(count);
     let mut source: Box<dyn crate::capture::FrameSource + Send> = match rate_hz {
         Some(hz) => Box::new(PacedCamera {
+            staged: crate::capture::StereoFrame::for_source(&memory),
             inner: memory,
             period_us: 1e6 / hz,
             start_us: None,

@@ -92,7 +92,7 @@ impl Normalisation {
         };
         let (cols, rows) = (nodes(w), nodes(h));
         let mut grid = [None; MAX_NODES];
-        let gridded = cols * rows <= MAX_NODES;
+        let gridded = cols <= MAX_COLS && rows <= MAX_COLS;
         if gridded {
             for r in 0..rows {
                 for c in 0..cols {
@@ -101,9 +101,17 @@ impl Normalisation {
             }
         }
         let mut inside = 0usize;
+        // The grid's nodes interpolated down to the current row, once per row (the fill runs
+        // row by row): each pixel then only interpolates along the row.
+        let mut row_nodes = [None; MAX_COLS];
+        let mut row = usize::MAX;
         fill_mapped(w, h, norm, dst, |x, y, out| {
+            if gridded && y != row {
+                row = y;
+                along_column(&grid, (cols, rows), (y, h), &mut row_nodes);
+            }
             let source = if gridded {
-                interpolated(&grid, (cols, rows), (x, w), (y, h)).or_else(|| exact(x, y))
+                along_row(&row_nodes[..cols], (x, w)).or_else(|| exact(x, y))
             } else {
                 exact(x, y)
             };
@@ -117,9 +125,10 @@ impl Normalisation {
 
 /// Normalised pixels between the warp's exact nodes.
 const GRID: usize = 8;
-/// Nodes the warp's grid holds (on the stack): crops up to 312 × 312 px; larger ones are
-/// projected pixel by pixel.
-const MAX_NODES: usize = 40 * 40;
+/// Nodes along a side the warp's grid holds (on the stack): crops up to 312 × 312 px; larger
+/// ones are projected pixel by pixel.
+const MAX_COLS: usize = 40;
+const MAX_NODES: usize = MAX_COLS * MAX_COLS;
 
 /// Nodes along a side of `len` pixels: every `GRID`-th pixel and the last one.
 fn nodes(len: usize) -> usize {
@@ -131,38 +140,40 @@ fn node(i: usize, len: usize) -> usize {
     (i * GRID).min(len.saturating_sub(1))
 }
 
-/// The source pixel of (x, y) bilinear between its cell's four nodes; `None` when one of them
-/// has no projection.
-fn interpolated(
+/// The cell row holding pixel row `v` of a side of `len` pixels split by `nodes` nodes: its
+/// first node and how far between it and the next `v` lies.
+fn cell_of(v: usize, nodes: usize, len: usize) -> (usize, usize, f64) {
+    // The last cell ends on the last pixel.
+    let first = (v / GRID).min(nodes.saturating_sub(2));
+    let next = (first + 1).min(nodes - 1);
+    let (a, b) = (node(first, len), node(next, len));
+    let t = if b > a { (v - a) as f64 / (b - a) as f64 } else { 0.0 };
+    (first, next, t)
+}
+
+/// Every node column's source pixel at pixel row `y`, linear between the two node rows around
+/// it; `None` where either has no projection.
+fn along_column(
     grid: &[Option<Point2<f64>>],
     (cols, rows): (usize, usize),
-    (x, w): (usize, usize),
     (y, h): (usize, usize),
-) -> Option<Point2<f64>> {
-    // The cell's first node; the last cell ends on the last pixel.
-    let (c, r) = (
-        (x / GRID).min(cols.saturating_sub(2)),
-        (y / GRID).min(rows.saturating_sub(2)),
-    );
-    let (c1, r1) = ((c + 1).min(cols - 1), (r + 1).min(rows - 1));
-    let fraction = |v: usize, a: usize, b: usize| {
-        if b > a {
-            (v - a) as f64 / (b - a) as f64
-        } else {
-            0.0
-        }
-    };
-    let (tx, ty) = (
-        fraction(x, node(c, w), node(c1, w)),
-        fraction(y, node(r, h), node(r1, h)),
-    );
-    let p00 = grid[r * cols + c]?.coords;
-    let p01 = grid[r * cols + c1]?.coords;
-    let p10 = grid[r1 * cols + c]?.coords;
-    let p11 = grid[r1 * cols + c1]?.coords;
-    let top = p00 + (p01 - p00) * tx;
-    let bottom = p10 + (p11 - p10) * tx;
-    Some(Point2::from(top + (bottom - top) * ty))
+    out: &mut [Option<Point2<f64>>; MAX_COLS],
+) {
+    let (r, r1, t) = cell_of(y, rows, h);
+    for (c, slot) in out.iter_mut().enumerate().take(cols) {
+        *slot = match (grid[r * cols + c], grid[r1 * cols + c]) {
+            (Some(a), Some(b)) => Some(a + (b - a) * t),
+            _ => None,
+        };
+    }
+}
+
+/// The source pixel of column `x` from its row's nodes ([`along_column`]): bilinear in the
+/// grid cell, as the exact map is smooth; `None` when a node of its cell has no projection.
+fn along_row(row_nodes: &[Option<Point2<f64>>], (x, w): (usize, usize)) -> Option<Point2<f64>> {
+    let (c, c1, t) = cell_of(x, row_nodes.len(), w);
+    let (a, b) = (row_nodes[c]?, row_nodes[c1]?);
+    Some(a + (b - a) * t)
 }
 
 /// OpenCV's `equalizeHist` on 8-bit values, in place (the MPIIGaze eye input).
