@@ -1,6 +1,8 @@
 //! Fixed memory: after warm-up, the pipeline makes zero heap allocations per frame in our code
 //! over 1000 replayed frames; the engines' (tract's, rten's) own allocations are counted separately and reported.
-//! One test per binary: the counter is process-wide.
+//! The live loop too, in turn and overlapped: a run of many frames allocates exactly what a
+//! short one does (its frame buffers, at the start). One test per binary: the counter is
+//! process-wide.
 
 mod common;
 
@@ -53,8 +55,50 @@ fn steady_state(profile: Profile) {
     );
 }
 
+/// Our allocations in one `runner::run` of `pairs` frames.
+fn loop_allocations(
+    p: &mut nico_gaze::pipeline::GazePipeline,
+    frames: &[nico_gaze::capture::StereoFrame],
+    pairs: u64,
+) -> u64 {
+    use nico_gaze::capture::memory::MemorySource;
+    use nico_gaze::pipeline::runner::{run, RunOptions};
+    let mut source = MemorySource::starting_at(frames.to_vec(), 30.0, 0).with_limit(pairs);
+    let mut sink = nico_gaze::link::FrameWriter::new(std::io::sink());
+    let options = RunOptions {
+        max_frames: None,
+        status_every: std::time::Duration::from_secs(3600),
+    };
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let before = alloc_count::snapshot();
+    let stats = run(p, &mut source, &mut sink, &stop, options).unwrap();
+    let used = alloc_count::snapshot() - before;
+    assert_eq!(stats.sent, pairs);
+    // The source's copy of the frames was made before counting; the run owns nothing else.
+    used.ours
+}
+
+fn live_loop(overlap: bool) {
+    let frames = replay_frames(20);
+    let mut p = pipeline_with(nico_gaze::pipeline::PipelineConfig {
+        models_dir: repo().join("models"),
+        profile: Profile::Light,
+        overlap_frames: Some(overlap),
+        ..nico_gaze::pipeline::PipelineConfig::default()
+    });
+    loop_allocations(&mut p, &frames, 40);
+    let short = loop_allocations(&mut p, &frames, 40);
+    let long = loop_allocations(&mut p, &frames, 540);
+    println!(
+        "live loop, overlap {overlap}: ours {short} allocations in a 40-frame run, {long} in a 540-frame one"
+    );
+    assert_eq!(long, short, "overlap {overlap}: the loop allocated per frame");
+}
+
 #[test]
 fn no_allocation_per_frame_in_our_code() {
     steady_state(Profile::Accurate);
     steady_state(Profile::Light);
+    live_loop(false);
+    live_loop(true);
 }
