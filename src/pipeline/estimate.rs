@@ -90,7 +90,7 @@ impl Estimator {
     }
 
     /// A frame without a face: the temporal state and the kept gaze run are forgotten.
-    pub fn lose_face(&mut self, timestamp_us: u64) {
+    fn lose_face(&mut self, timestamp_us: u64) {
         self.smoother.reset();
         self.fixation.update(None, timestamp_us);
         self.last_head_pose = None;
@@ -105,10 +105,29 @@ impl Estimator {
         self.gaze.forget_kept_run();
     }
 
+    /// The estimation of a frame whose perception saw `seen` (`None`: no face, the temporal
+    /// state is forgotten). `Ok(false)`: the right view's match was refused, and the perception
+    /// should detect afresh.
+    pub fn conclude(
+        &mut self,
+        seen: Option<&Perceived>,
+        left: &RgbImage,
+        right: &RgbImage,
+        out: &mut FrameOutcome,
+    ) -> Result<bool, InferError> {
+        match seen {
+            None => {
+                self.lose_face(out.timestamp_us);
+                Ok(true)
+            }
+            Some(seen) => self.estimate(seen, left, right, out),
+        }
+    }
+
     /// Head point, head pose, gaze, the ray's cut with the table and the temporal layer for a
     /// frame whose face `seen` perceived. `Ok(false)`: the right view's match was refused, so
     /// the perception should detect afresh ([`super::perceive::Perceiver::lose_right_view`]).
-    pub fn estimate(
+    fn estimate(
         &mut self,
         seen: &Perceived,
         left: &RgbImage,

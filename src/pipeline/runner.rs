@@ -571,13 +571,7 @@ fn run_overlapped(
                 else {
                     return Ok(true);
                 };
-                let right_found = match &seen {
-                    None => {
-                        back.lose_face(outcome.timestamp_us);
-                        true
-                    }
-                    Some(seen) => back.estimate(seen, &held.left, &held.right, &mut outcome)?,
-                };
+                let right_found = back.conclude(seen.as_ref(), &held.left, &held.right, &mut outcome)?;
                 state.deliver(&outcome, receipt, sink, hook);
                 Ok(right_found)
             },

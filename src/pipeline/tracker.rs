@@ -162,7 +162,7 @@ impl GazePipeline {
     }
 
     /// The two halves, to run on consecutive frames at once (the live loop's overlap).
-    pub fn halves(&mut self) -> (&mut Perceiver, &mut Estimator) {
+    pub(crate) fn halves(&mut self) -> (&mut Perceiver, &mut Estimator) {
         (&mut self.front, &mut self.back)
     }
 
@@ -179,37 +179,11 @@ impl GazePipeline {
             ..FrameOutcome::default()
         };
         let seen = self.front.perceive(left, right, &mut out)?;
-        conclude(
-            &mut self.back,
-            &mut self.front,
-            seen.as_ref(),
-            left,
-            right,
-            &mut out,
-        )?;
+        if !self.back.conclude(seen.as_ref(), left, right, &mut out)? {
+            self.front.lose_right_view();
+        }
         Ok(out)
     }
-}
-
-/// The estimation half of a frame the perception half has seen (`None`: no face), and what it
-/// tells the perception back: a refused epipolar match makes it detect afresh.
-pub fn conclude(
-    back: &mut Estimator,
-    front: &mut Perceiver,
-    seen: Option<&super::perceive::Perceived>,
-    left: &RgbImage,
-    right: &RgbImage,
-    out: &mut FrameOutcome,
-) -> Result<(), InferError> {
-    match seen {
-        None => back.lose_face(out.timestamp_us),
-        Some(seen) => {
-            if !back.estimate(seen, left, right, out)? {
-                front.lose_right_view();
-            }
-        }
-    }
-    Ok(())
 }
 
 /// Single-thread run time below which the gaze network is never split (see [`threads_pay`]).

@@ -147,7 +147,11 @@ fn cell_of(v: usize, nodes: usize, len: usize) -> (usize, usize, f64) {
     let first = (v / GRID).min(nodes.saturating_sub(2));
     let next = (first + 1).min(nodes - 1);
     let (a, b) = (node(first, len), node(next, len));
-    let t = if b > a { (v - a) as f64 / (b - a) as f64 } else { 0.0 };
+    let t = if b > a {
+        (v - a) as f64 / (b - a) as f64
+    } else {
+        0.0
+    };
     (first, next, t)
 }
 
