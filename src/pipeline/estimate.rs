@@ -5,9 +5,9 @@
 
 use super::{
     config::PipelineConfig,
+    outcome::FrameOutcome,
     perceive::{micros, Perceived},
     temporal::{confidence, Evidence, FixationDetector, OneEuro2, Smoother, SmootherKind, WindowedMedian2},
-    tracker::FrameOutcome,
 };
 use crate::calib::Calibration;
 use crate::geometry::{pnp::PoseFit, stereo::Triangulation, table::Ray, GeometryError, Pose};

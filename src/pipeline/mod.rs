@@ -4,6 +4,7 @@
 pub mod config;
 pub mod estimate;
 pub mod models;
+pub mod outcome;
 pub mod perceive;
 pub mod perception;
 pub mod runner;
@@ -16,4 +17,5 @@ pub mod tracker;
 
 pub use config::{PipelineConfig, Profile};
 pub use models::ModelSet;
-pub use tracker::{FrameOutcome, GazePipeline, StageTimes};
+pub use outcome::{FrameOutcome, StageTimes};
+pub use tracker::GazePipeline;

@@ -6,10 +6,10 @@
 
 use super::{
     config::{PipelineConfig, RightEye},
+    outcome::FrameOutcome,
     perception::ViewPerception,
     scout::{review, Scan, Scout},
     stereo_faces::{match_faces, primary},
-    tracker::FrameOutcome,
 };
 use crate::geometry::stereo::StereoRig;
 use crate::image::RgbImage;

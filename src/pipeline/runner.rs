@@ -2,7 +2,7 @@
 //! Results older than the freshness bound are sent flagged `stale`; a camera or serial fault
 //! never stops the loop, only `stop`, the end of a recording, or a fatal source error do.
 
-use super::{perceive::Perceived, stats::LatencyWindow, tracker::FrameOutcome, GazePipeline};
+use super::{outcome::FrameOutcome, perceive::Perceived, stats::LatencyWindow, GazePipeline};
 use crate::capture::{CaptureError, FrameSource, Recovery, SourceHealth, StereoFrame};
 use crate::clock::{duration_us, monotonic_us};
 use crate::infer::InferError;
