@@ -19,7 +19,7 @@ fn detector() -> Detector {
 #[test]
 fn the_scout_finds_what_the_inline_detector_finds_and_refuses_work_while_busy() {
     let frames = replay_frames(2);
-    let mut scout = Scout::spawn([detector(), detector()]).unwrap();
+    let mut scout = Scout::spawn([detector(), detector()], Default::default()).unwrap();
     assert!(scout.poll().is_none(), "nothing was offered yet");
     assert!(scout.offer(&frames[0].left, &frames[0].right, 42));
     assert!(

@@ -2,7 +2,9 @@
 //! Results older than the freshness bound are sent flagged `stale`; a camera or serial fault
 //! never stops the loop, only `stop`, the end of a recording, or a fatal source error do.
 
-use super::{outcome::FrameOutcome, perceive::Perceived, stats::LatencyWindow, GazePipeline};
+use super::{
+    outcome::FrameOutcome, perceive::Perceived, scout::InFlightGuard, stats::LatencyWindow, GazePipeline,
+};
 use crate::capture::{CaptureError, FrameSource, Recovery, SourceHealth, StereoFrame};
 use crate::clock::{duration_us, monotonic_us};
 use crate::infer::InferError;
@@ -497,6 +499,8 @@ struct InFlight {
     outcome: FrameOutcome,
     seen: Option<Perceived>,
     receipt: Receipt,
+    /// Counted in flight (the scout waits for gaps) until its result is sent.
+    _counted: InFlightGuard,
 }
 
 /// What one turn's capture-and-perceive half brought. Held on the stack and moved once a turn:
@@ -526,6 +530,7 @@ fn run_overlapped(
     let mut frames = [StereoFrame::new(w, h), StereoFrame::new(w, h)];
     let mut state = LoopState::new(&options, pipeline.config().max_age_ms, source.is_live());
     let live = state.live;
+    let frames_in_flight = pipeline.frames_in_flight();
     let mut in_flight: Option<InFlight> = None;
     let mut ended = false;
     // The buffer the next pair is captured into; the other holds the frame in flight.
@@ -551,6 +556,7 @@ fn run_overlapped(
                     return Ok(Captured::Failed(e));
                 }
                 let receipt = Receipt::at(live, into.timestamp_us);
+                let counted = frames_in_flight.begin();
                 let mut outcome = FrameOutcome {
                     timestamp_us: into.timestamp_us,
                     ..FrameOutcome::default()
@@ -560,6 +566,7 @@ fn run_overlapped(
                     outcome,
                     seen,
                     receipt,
+                    _counted: counted,
                 }))
             },
             || -> Result<bool, InferError> {
@@ -567,6 +574,7 @@ fn run_overlapped(
                     mut outcome,
                     seen,
                     receipt,
+                    _counted,
                 }) = landing
                 else {
                     return Ok(true);

@@ -13,8 +13,52 @@ use crate::geometry::stereo::StereoRig;
 use crate::image::RgbImage;
 use crate::infer::InferError;
 use crate::vision::{crop::Roi, detector::Detector, Face, Faces};
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TryRecvError, TrySendError};
+use std::sync::Arc;
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// How many frames the loop has between their start and their result: the scout starts each
+/// detector run only while this is 0, so its 13 ms runs fill the gaps between frames instead of
+/// evicting a frame's networks from the caches (at 20 Hz, accurate: p99 48 ms with the scan
+/// beside the frames, 42 without it). Cloning shares the count; counting allocates nothing.
+#[derive(Clone, Default)]
+pub struct FramesInFlight(Arc<AtomicU32>);
+
+/// One frame in flight, until dropped.
+pub struct InFlightGuard(FramesInFlight);
+
+impl FramesInFlight {
+    pub fn begin(&self) -> InFlightGuard {
+        self.0.fetch_add(1, Ordering::AcqRel);
+        InFlightGuard(self.clone())
+    }
+
+    fn idle(&self) -> bool {
+        self.0.load(Ordering::Acquire) == 0
+    }
+}
+
+impl Drop for InFlightGuard {
+    fn drop(&mut self) {
+        self.0 .0.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// The longest the scout waits for a gap between frames before a detector run: a loop that
+/// never idles (an unpaced benchmark) still gets its scans, a few times slower.
+const MAX_WAIT_FOR_GAP: Duration = Duration::from_millis(100);
+/// How often the waiting scout looks again.
+const GAP_POLL: Duration = Duration::from_micros(500);
+
+/// Waits until no frame is in flight, or [`MAX_WAIT_FOR_GAP`].
+fn wait_for_gap(frames: &FramesInFlight) {
+    let start = Instant::now();
+    while !frames.idle() && start.elapsed() < MAX_WAIT_FOR_GAP {
+        std::thread::sleep(GAP_POLL);
+    }
+}
 
 /// One scan: the pair it looked at (reused buffers) and what it found.
 struct Job {
@@ -96,7 +140,7 @@ pub struct Scout {
 impl Scout {
     /// Starts the scout thread with its own two detectors. Its pair buffers are sized by the
     /// first pair offered (and again only if the frame size changes).
-    pub fn spawn(detectors: [Detector; 2]) -> std::io::Result<Self> {
+    pub fn spawn(detectors: [Detector; 2], frames: FramesInFlight) -> std::io::Result<Self> {
         let (to_scout, jobs) = sync_channel::<Box<Job>>(1);
         let (done, from_scout) = sync_channel::<Box<Job>>(1);
         let thread = std::thread::Builder::new()
@@ -109,7 +153,7 @@ impl Scout {
                     let _span = tracing::debug_span!("scout_scan").entered();
                     job.error = None;
                     for (k, detector) in detectors.iter_mut().enumerate() {
-                        match detector.detect_frame(&job.images[k]) {
+                        match detector.detect_frame_between(&job.images[k], &mut || wait_for_gap(&frames)) {
                             Ok(faces) => job.faces[k] = faces,
                             Err(e) => {
                                 job.faces[k].clear();
@@ -199,6 +243,32 @@ impl Drop for Scout {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_scout_waits_for_a_gap_between_frames_but_not_for_ever() {
+        let frames = FramesInFlight::default();
+        assert!(frames.idle());
+        let first = frames.begin();
+        let overlapped = frames.begin();
+        drop(overlapped);
+        assert!(!frames.idle(), "one frame still in flight");
+        let start = Instant::now();
+        wait_for_gap(&frames);
+        assert!(
+            start.elapsed() >= MAX_WAIT_FOR_GAP,
+            "a loop that never idles still gets its scans"
+        );
+        // A frame ending while the scout waits lets it run.
+        let waiting = frames.clone();
+        let scout = std::thread::spawn(move || {
+            wait_for_gap(&waiting);
+            waiting.idle()
+        });
+        std::thread::sleep(Duration::from_millis(5));
+        drop(first);
+        assert!(scout.join().unwrap(), "the scout ran in the gap");
+        assert!(frames.idle());
+    }
     use crate::calib::Calibration;
     use crate::vision::BoundingBox;
     use nalgebra::{Point2, Point3};

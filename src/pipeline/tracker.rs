@@ -5,8 +5,13 @@
 //! rten (docs/PERFORMANCE.md).
 
 use super::{
-    config::PipelineConfig, estimate::Estimator, models::ModelSet, outcome::FrameOutcome,
-    perceive::Perceiver, perception::ViewPerception, scout::Scout,
+    config::PipelineConfig,
+    estimate::Estimator,
+    models::ModelSet,
+    outcome::FrameOutcome,
+    perceive::Perceiver,
+    perception::ViewPerception,
+    scout::{FramesInFlight, Scout},
 };
 use crate::calib::Calibration;
 use crate::image::RgbImage;
@@ -22,6 +27,8 @@ pub struct GazePipeline {
     front: Perceiver,
     back: Estimator,
     workers: std::sync::Arc<rayon::ThreadPool>,
+    /// Frames between their start and their result: the scout scans only in the gaps.
+    in_flight: FramesInFlight,
 }
 
 impl GazePipeline {
@@ -34,7 +41,10 @@ impl GazePipeline {
             mut gaze,
             face_model,
         } = models;
-        let scout = scouts.map(Scout::spawn).transpose()?;
+        let in_flight = FramesInFlight::default();
+        let scout = scouts
+            .map(|detectors| Scout::spawn(detectors, in_flight.clone()))
+            .transpose()?;
         let workers = rayon::ThreadPoolBuilder::new()
             .num_threads(config.workers.max(1))
             .thread_name(|i| format!("nico-gaze-eye-{i}"))
@@ -59,6 +69,7 @@ impl GazePipeline {
             back: Estimator::new(config.clone(), calib, gaze, face_model),
             config,
             workers: std::sync::Arc::new(workers),
+            in_flight,
         })
     }
 
@@ -115,6 +126,11 @@ impl GazePipeline {
         (&mut self.front, &mut self.back)
     }
 
+    /// The count of frames in flight, for a loop that runs the halves itself to keep.
+    pub(crate) fn frames_in_flight(&self) -> FramesInFlight {
+        self.in_flight.clone()
+    }
+
     /// Processes one stereo pair captured at `timestamp_us`.
     pub fn process(
         &mut self,
@@ -123,6 +139,7 @@ impl GazePipeline {
         timestamp_us: u64,
     ) -> Result<FrameOutcome, InferError> {
         let _span = tracing::debug_span!("frame").entered();
+        let _in_flight = self.in_flight.begin();
         let mut out = FrameOutcome {
             timestamp_us,
             ..FrameOutcome::default()

@@ -153,8 +153,19 @@ impl BlazeFace {
     /// face 1.2 m away to 12 px, below what the full-range model finds reliably; two tiles give
     /// it 21 px, for twice the detector's time.
     pub fn detect_frame(&mut self, image: &RgbImage) -> Result<Faces, InferError> {
+        self.detect_frame_between(image, &mut || {})
+    }
+
+    /// [`Self::detect_frame`], calling `before_run` before each tile's run (the scout waits
+    /// there for a gap between the loop's frames).
+    pub fn detect_frame_between(
+        &mut self,
+        image: &RgbImage,
+        before_run: &mut dyn FnMut(),
+    ) -> Result<Faces, InferError> {
         let mut raw = Candidates::new();
         for region in frame_tiles(image) {
+            before_run();
             self.detect_into(image, &region, &mut raw)?;
         }
         Ok(self.merge(&mut raw))

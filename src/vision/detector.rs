@@ -43,9 +43,19 @@ impl Detector {
 
     /// Faces anywhere in the frame (BlazeFace on square tiles, RetinaFace on its letterbox).
     pub fn detect_frame(&mut self, image: &RgbImage) -> Result<Faces, InferError> {
+        self.detect_frame_between(image, &mut || {})
+    }
+
+    /// [`Self::detect_frame`], calling `before_run` before each network run over the frame.
+    pub fn detect_frame_between(
+        &mut self,
+        image: &RgbImage,
+        before_run: &mut dyn FnMut(),
+    ) -> Result<Faces, InferError> {
         match self {
-            Self::BlazeFace(d) => d.detect_frame(image),
+            Self::BlazeFace(d) => d.detect_frame_between(image, before_run),
             Self::RetinaFace(d) => {
+                before_run();
                 let region = d.letterbox(image);
                 d.detect(image, &region)
             }
