@@ -50,7 +50,7 @@ impl Drop for InFlightGuard {
 /// never idles (an unpaced benchmark) still gets its scans, a few times slower.
 const MAX_WAIT_FOR_GAP: Duration = Duration::from_millis(100);
 /// How often the waiting scout looks again.
-const GAP_POLL: Duration = Duration::from_micros(500);
+const GAP_POLL: Duration = Duration::from_millis(2);
 
 /// Waits until no frame is in flight, or [`MAX_WAIT_FOR_GAP`].
 fn wait_for_gap(frames: &FramesInFlight) {
