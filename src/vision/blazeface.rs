@@ -151,13 +151,8 @@ impl BlazeFace {
     /// Faces anywhere in the frame, from one square tile per frame height ([`frame_tiles`]): a
     /// letterbox of a 16:9 frame spends 44 % of the 192 px input on black border and shrinks a
     /// face 1.2 m away to 12 px, below what the full-range model finds reliably; two tiles give
-    /// it 21 px, for twice the detector's time.
-    pub fn detect_frame(&mut self, image: &RgbImage) -> Result<Faces, InferError> {
-        self.detect_frame_between(image, &mut || {})
-    }
-
-    /// [`Self::detect_frame`], calling `before_run` before each tile's run (the scout waits
-    /// there for a gap between the loop's frames).
+    /// it 21 px, for twice the detector's time. Calls `before_run` before each tile's run (the scout waits there for a gap between the
+    /// loop's frames; [`crate::vision::detector::Detector::detect_frame`] passes nothing).
     pub fn detect_frame_between(
         &mut self,
         image: &RgbImage,
