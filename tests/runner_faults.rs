@@ -86,6 +86,23 @@ fn patient_pipeline(overlap: bool) -> nico_gaze::pipeline::GazePipeline {
     })
 }
 
+/// `pairs` pairs of the bundled stream through `config`'s faults (seeded) and the loop, to the
+/// end of the stream: what the run counted and what reached the robot.
+fn run_through_faults(
+    overlap: bool,
+    pairs: u64,
+    config: FaultConfig,
+    seed: u64,
+    options: RunOptions,
+) -> (nico_gaze::pipeline::runner::RunStats, Recorder) {
+    let mut p = patient_pipeline(overlap);
+    let frames = MemorySource::new(replay_frames(2), 30.0).with_limit(pairs);
+    let mut source = FaultInjector::new(frames, config, seed).unwrap();
+    let mut sink = Recorder::default();
+    let stats = run(&mut p, &mut source, &mut sink, &AtomicBool::new(false), options).unwrap();
+    (stats, sink)
+}
+
 fn every_frame_status() -> RunOptions {
     RunOptions {
         max_frames: None,
@@ -190,23 +207,12 @@ fn an_unpaced_replay_stamps_status_on_the_gaze_timeline() {
 #[test]
 fn a_lost_camera_keeps_heartbeats_going_with_its_health_flag() {
     for overlap in [false, true] {
-        let mut p = patient_pipeline(overlap);
         let config = FaultConfig {
             disconnect: 0.5,
             disconnect_calls: 2,
             ..FaultConfig::default()
         };
-        let mut source =
-            FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(6), config, 7).unwrap();
-        let mut sink = Recorder::default();
-        let stats = run(
-            &mut p,
-            &mut source,
-            &mut sink,
-            &AtomicBool::new(false),
-            every_frame_status(),
-        )
-        .unwrap();
+        let (stats, sink) = run_through_faults(overlap, 6, config, 7, every_frame_status());
         assert!(
             stats.capture_reconnects >= 2,
             "{} reconnects",
@@ -231,22 +237,11 @@ fn a_lost_camera_keeps_heartbeats_going_with_its_health_flag() {
 #[test]
 fn corrupt_and_truncated_frames_are_skipped_and_counted() {
     for overlap in [false, true] {
-        let mut p = patient_pipeline(overlap);
         let config = FaultConfig {
             truncate: 0.4,
             ..FaultConfig::default()
         };
-        let mut source =
-            FaultInjector::new(MemorySource::new(replay_frames(2), 30.0).with_limit(8), config, 3).unwrap();
-        let mut sink = Recorder::default();
-        let stats = run(
-            &mut p,
-            &mut source,
-            &mut sink,
-            &AtomicBool::new(false),
-            RunOptions::default(),
-        )
-        .unwrap();
+        let (stats, _) = run_through_faults(overlap, 8, config, 3, RunOptions::default());
         assert!(stats.capture_skipped >= 1, "nothing was truncated with this seed");
         // Each of the 8 source pairs is either processed or skipped, and every processed one is sent.
         assert_eq!(stats.frames + stats.capture_skipped, 8);
