@@ -251,7 +251,9 @@ fn cpu_seconds() -> f64 {
 }
 
 /// A source that stamps each pair when it is handed over, like a camera whose newest frame the
-/// loop always takes (latest-frame-wins): latency is then the loop's own, capture → sink.
+/// loop always takes (latest-frame-wins): latency is then the loop's own, capture → sink. It
+/// always has a pair, so the overlapped loop reads it ahead; a pair read ahead is stamped then,
+/// and its wait in hand is in its latency.
 struct StampedOnDelivery<S>(S);
 
 impl<S: crate::capture::FrameSource> crate::capture::FrameSource for StampedOnDelivery<S> {
@@ -270,6 +272,10 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for StampedOnDe
 
     fn dimensions(&self) -> (u32, u32) {
         self.0.dimensions()
+    }
+
+    fn never_waits(&self) -> bool {
+        true
     }
 }
 

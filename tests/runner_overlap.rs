@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use nico_gaze::capture::memory::MemorySource;
+use nico_gaze::capture::{CaptureError, FrameSource, SourceHealth, StereoFrame};
 use nico_gaze::link::{CellSink, GazeRepr, LinkError, Message};
 use nico_gaze::pipeline::runner::{run, RunOptions, RunStats};
 use nico_gaze::pipeline::{PipelineConfig, Profile};
@@ -24,9 +25,40 @@ impl CellSink for Gazes {
     }
 }
 
+/// A source that always has its next pair (as an unpaced replay): the overlapped loop reads it
+/// ahead, on the worker that has just sent a frame.
+struct AlwaysReady(MemorySource);
+
+impl FrameSource for AlwaysReady {
+    fn next_pair(&mut self, out: &mut StereoFrame) -> Result<(), CaptureError> {
+        self.0.next_pair(out)
+    }
+    fn health(&self) -> SourceHealth {
+        self.0.health()
+    }
+    fn dimensions(&self) -> (u32, u32) {
+        self.0.dimensions()
+    }
+    fn never_waits(&self) -> bool {
+        true
+    }
+}
+
 /// The bundled stream's first `pairs` pairs through the live loop, the whole-frame scan inline
 /// (the background scout's timing would make the runs differ where it comes back).
 fn run_stream(profile: Profile, overlap: bool, pairs: u64, stop: &AtomicBool) -> (Vec<GazeRepr>, RunStats) {
+    let source = MemorySource::starting_at(replay_frames(pairs as usize), 30.0, 0).with_limit(pairs);
+    run_source(profile, overlap, source, None, stop)
+}
+
+/// `source` through the live loop as [`run_stream`] runs it, for at most `max_frames` frames.
+fn run_source(
+    profile: Profile,
+    overlap: bool,
+    mut source: impl FrameSource + Send,
+    max_frames: Option<u64>,
+    stop: &AtomicBool,
+) -> (Vec<GazeRepr>, RunStats) {
     let mut pipeline = pipeline_with(PipelineConfig {
         models_dir: repo().join("models"),
         profile,
@@ -36,10 +68,9 @@ fn run_stream(profile: Profile, overlap: bool, pairs: u64, stop: &AtomicBool) ->
         ..PipelineConfig::default()
     });
     assert_eq!(pipeline.config().overlaps_frames(), overlap);
-    let mut source = MemorySource::starting_at(replay_frames(pairs as usize), 30.0, 0).with_limit(pairs);
     let mut sink = Gazes::default();
     let options = RunOptions {
-        max_frames: None,
+        max_frames,
         status_every: Duration::from_secs(3600),
     };
     let stats = run(&mut pipeline, &mut source, &mut sink, stop, options).unwrap();
@@ -70,6 +101,23 @@ fn overlapped_frames_send_what_frames_in_turn_send() {
         assert_eq!((stats.frames, stats.sent, stats.no_face), (40, 40, 0));
     }
     assert_eq!(turn_stats.detections, overlap_stats.detections);
+}
+
+#[test]
+fn a_source_read_ahead_sends_what_frames_in_turn_send_and_reads_no_pair_too_many() {
+    let stop = AtomicBool::new(false);
+    let (in_turn, _) = run_stream(Profile::Light, false, 40, &stop);
+    // No limit of its own: the loop's frame count alone ends the run, so a pair read ahead past
+    // the last frame would show in the source's count.
+    let source = AlwaysReady(MemorySource::starting_at(replay_frames(40), 30.0, 0));
+    let (ahead, stats) = run_source(Profile::Light, true, source, Some(40), &stop);
+    assert_eq!(ahead.len(), 40, "one message a frame");
+    for (i, (a, b)) in in_turn.iter().zip(&ahead).enumerate() {
+        assert_eq!(a.seq, b.seq, "frame {i}: sequence");
+        assert_eq!(a.timestamp_us, b.timestamp_us, "frame {i}: capture stamp");
+        assert_eq!((a.cell, a.hit, a.flags), (b.cell, b.hit, b.flags), "frame {i}");
+    }
+    assert_eq!((stats.frames, stats.sent, stats.camera.delivered), (40, 40, 40));
 }
 
 #[test]

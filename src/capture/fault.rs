@@ -239,6 +239,10 @@ impl<S: FrameSource, C: Clock> FrameSource for FaultInjector<S, C> {
     fn is_live(&self) -> bool {
         self.inner.is_live()
     }
+
+    fn never_waits(&self) -> bool {
+        self.inner.never_waits()
+    }
 }
 
 #[cfg(test)]

@@ -40,6 +40,14 @@ pub trait FrameSource {
     fn is_live(&self) -> bool {
         true
     }
+
+    /// Whether `next_pair` returns at once, never waiting for a camera: an unpaced replay, or
+    /// a bench's camera that always has a frame. The overlapped loop then reads the next pair
+    /// ahead, on the worker that has just sent a frame. Read ahead from a real camera, a pair
+    /// would wait in hand for a turn instead of being the newest when it is due.
+    fn never_waits(&self) -> bool {
+        !self.is_live()
+    }
 }
 
 impl<S: FrameSource + ?Sized> FrameSource for Box<S> {
@@ -54,6 +62,9 @@ impl<S: FrameSource + ?Sized> FrameSource for Box<S> {
     }
     fn is_live(&self) -> bool {
         (**self).is_live()
+    }
+    fn never_waits(&self) -> bool {
+        (**self).never_waits()
     }
 }
 

@@ -518,6 +518,11 @@ enum Captured {
 /// rate instead of the whole frame's. Each frame's result is still sent the moment its own
 /// estimation ends. Two frame buffers take turns; a refused epipolar match makes the frame
 /// after the next one detect (the next is already perceived).
+///
+/// A source that never waits for a camera (`FrameSource::never_waits`: an unpaced replay) is
+/// read ahead: the worker that has just sent its frame reads the next pair into the buffer it
+/// freed, so the copy or decode is off the perceiving worker's path. A camera is read when its
+/// pair is due, so that pair is the newest.
 fn run_overlapped(
     pipeline: &mut GazePipeline,
     source: &mut (dyn FrameSource + Send),
@@ -530,29 +535,51 @@ fn run_overlapped(
     let mut frames = [StereoFrame::new(w, h), StereoFrame::new(w, h)];
     let mut state = LoopState::new(&options, pipeline.config().max_age_ms, source.is_live());
     let live = state.live;
+    let read_ahead = source.never_waits();
     let frames_in_flight = pipeline.frames_in_flight();
     let mut in_flight: Option<InFlight> = None;
+    // The read made last turn into `frames[next]`, when reading ahead.
+    let mut ahead: Option<Result<(), CaptureError>> = None;
     let mut ended = false;
     // The buffer the next pair is captured into; the other holds the frame in flight.
     let mut next = 0usize;
     loop {
-        let started = state.stats.frames + u64::from(in_flight.is_some());
-        let capture =
-            !ended && !stop.load(Ordering::Relaxed) && options.max_frames.is_none_or(|m| started < m);
-        if !capture && in_flight.is_none() {
+        let stopping = stop.load(Ordering::Relaxed);
+        if stopping {
+            ahead = None; // a replayed pair read but never perceived
+        }
+        let wanted = |extra: bool| {
+            let started = state.stats.frames + u64::from(in_flight.is_some()) + u64::from(extra);
+            !ended && !stopping && options.max_frames.is_none_or(|m| started < m)
+        };
+        let capture = ahead.is_none() && wanted(false);
+        if !capture && ahead.is_none() && in_flight.is_none() {
             break;
         }
-        let (front, back) = pipeline.halves();
         let [f0, f1] = &mut frames;
-        let (into, held) = if next == 0 { (f0, &*f1) } else { (f1, &*f0) };
+        let (into, held) = if next == 0 { (f0, f1) } else { (f1, f0) };
+        // This turn's pair when reading ahead: read last turn, else now (the first turn, or
+        // after a failed read).
+        let pair = match ahead.take() {
+            None if read_ahead && capture => Some(source.next_pair(into)),
+            read => read,
+        };
+        let read_next = matches!(pair, Some(Ok(()))) && wanted(true);
+        let (reads_now, reads_ahead) = if read_ahead {
+            (None, Some(&mut *source))
+        } else {
+            (Some(&mut *source), None)
+        };
+        let (front, back) = pipeline.halves();
         let landing = in_flight.take();
-        let src = &mut *source;
         let (captured, concluded) = rayon::join(
             || -> Result<Captured, InferError> {
-                if !capture {
-                    return Ok(Captured::Nothing);
-                }
-                if let Err(e) = src.next_pair(into) {
+                let got = match (pair, reads_now) {
+                    (Some(read), _) => read,
+                    (None, Some(src)) if capture => src.next_pair(into),
+                    (None, _) => return Ok(Captured::Nothing),
+                };
+                if let Err(e) = got {
                     return Ok(Captured::Failed(e));
                 }
                 let receipt = Receipt::at(live, into.timestamp_us);
@@ -569,24 +596,31 @@ fn run_overlapped(
                     _counted: counted,
                 }))
             },
-            || -> Result<bool, InferError> {
-                let Some(InFlight {
+            || -> Result<Concluded, InferError> {
+                let mut right_found = true;
+                if let Some(InFlight {
                     mut outcome,
                     seen,
                     receipt,
                     _counted,
                 }) = landing
-                else {
-                    return Ok(true);
+                {
+                    right_found = back.conclude(seen.as_ref(), &held.left, &held.right, &mut outcome)?;
+                    state.deliver(&outcome, receipt, sink, hook);
+                }
+                // `held` is free now; the next turn perceives it
+                let read = match reads_ahead {
+                    Some(src) if read_next => Some(src.next_pair(held)),
+                    _ => None,
                 };
-                let right_found = back.conclude(seen.as_ref(), &held.left, &held.right, &mut outcome)?;
-                state.deliver(&outcome, receipt, sink, hook);
-                Ok(right_found)
+                Ok(Concluded { right_found, read })
             },
         );
-        if !concluded? {
+        let concluded = concluded?;
+        if !concluded.right_found {
             pipeline.halves().0.lose_right_view();
         }
+        ahead = concluded.read;
         match captured? {
             Captured::Nothing => {}
             Captured::Failed(e) => {
@@ -603,6 +637,13 @@ fn run_overlapped(
         state.poll_heartbeat(source, sink);
     }
     Ok(state.finish(source))
+}
+
+/// What one turn's estimating half brought: whether the match found the right view, and the
+/// next pair's read when reading ahead.
+struct Concluded {
+    right_found: bool,
+    read: Option<Result<(), CaptureError>>,
 }
 
 #[cfg(test)]
