@@ -325,6 +325,14 @@ impl<S: crate::capture::FrameSource> crate::capture::FrameSource for PacedCamera
     fn dimensions(&self) -> (u32, u32) {
         self.inner.dimensions()
     }
+
+    /// The next tick has come (a loop that is late takes its frame at once).
+    fn pair_ready(&self) -> bool {
+        self.start_us.is_none_or(|start| {
+            let due = start + (self.next_tick as f64 * self.period_us) as u64;
+            crate::clock::monotonic_us() >= due
+        })
+    }
 }
 
 /// How often a long run's RSS is sampled.

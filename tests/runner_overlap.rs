@@ -44,6 +44,25 @@ impl FrameSource for AlwaysReady {
     }
 }
 
+/// A camera slower than the loop: no pair is ever waiting when the loop looks, so the overlapped
+/// loop finishes each frame before it waits for the next pair.
+struct SlowCamera(MemorySource);
+
+impl FrameSource for SlowCamera {
+    fn next_pair(&mut self, out: &mut StereoFrame) -> Result<(), CaptureError> {
+        self.0.next_pair(out)
+    }
+    fn health(&self) -> SourceHealth {
+        self.0.health()
+    }
+    fn dimensions(&self) -> (u32, u32) {
+        self.0.dimensions()
+    }
+    fn pair_ready(&self) -> bool {
+        false
+    }
+}
+
 /// The bundled stream's first `pairs` pairs through the live loop, the whole-frame scan inline
 /// (the background scout's timing would make the runs differ where it comes back).
 fn run_stream(profile: Profile, overlap: bool, pairs: u64, stop: &AtomicBool) -> (Vec<GazeRepr>, RunStats) {
@@ -77,6 +96,15 @@ fn run_source(
     (sink.0, stats)
 }
 
+/// Frame by frame, the same message: sequence, capture stamp, cell, hit and flags.
+fn assert_same_messages(expected: &[GazeRepr], got: &[GazeRepr]) {
+    for (i, (a, b)) in expected.iter().zip(got).enumerate() {
+        assert_eq!(a.seq, b.seq, "frame {i}: sequence");
+        assert_eq!(a.timestamp_us, b.timestamp_us, "frame {i}: capture stamp");
+        assert_eq!((a.cell, a.hit, a.flags), (b.cell, b.hit, b.flags), "frame {i}");
+    }
+}
+
 #[test]
 fn overlapped_frames_send_what_frames_in_turn_send() {
     let stop = AtomicBool::new(false);
@@ -92,15 +120,22 @@ fn overlapped_frames_send_what_frames_in_turn_send() {
         in_turn.iter().filter(|g| g.hit.is_some()).count() >= 30,
         "the stream's gaze meets the table: a comparison of empty messages would prove nothing"
     );
-    for (i, (a, b)) in in_turn.iter().zip(&overlapped).enumerate() {
-        assert_eq!(a.seq, b.seq, "frame {i}: sequence");
-        assert_eq!(a.timestamp_us, b.timestamp_us, "frame {i}: capture stamp");
-        assert_eq!((a.cell, a.hit, a.flags), (b.cell, b.hit, b.flags), "frame {i}");
-    }
+    assert_same_messages(&in_turn, &overlapped);
     for stats in [&turn_stats, &overlap_stats] {
         assert_eq!((stats.frames, stats.sent, stats.no_face), (40, 40, 0));
     }
     assert_eq!(turn_stats.detections, overlap_stats.detections);
+}
+
+#[test]
+fn a_camera_slower_than_the_loop_gets_what_frames_in_turn_send() {
+    let stop = AtomicBool::new(false);
+    let (in_turn, _) = run_stream(Profile::Light, false, 40, &stop);
+    let source = SlowCamera(MemorySource::starting_at(replay_frames(40), 30.0, 0).with_limit(40));
+    let (slow, stats) = run_source(Profile::Light, true, source, None, &stop);
+    assert_eq!(slow.len(), 40, "one message a frame");
+    assert_same_messages(&in_turn, &slow);
+    assert_eq!((stats.frames, stats.sent), (40, 40));
 }
 
 #[test]
@@ -112,11 +147,7 @@ fn a_source_read_ahead_sends_what_frames_in_turn_send_and_reads_no_pair_too_many
     let source = AlwaysReady(MemorySource::starting_at(replay_frames(40), 30.0, 0));
     let (ahead, stats) = run_source(Profile::Light, true, source, Some(40), &stop);
     assert_eq!(ahead.len(), 40, "one message a frame");
-    for (i, (a, b)) in in_turn.iter().zip(&ahead).enumerate() {
-        assert_eq!(a.seq, b.seq, "frame {i}: sequence");
-        assert_eq!(a.timestamp_us, b.timestamp_us, "frame {i}: capture stamp");
-        assert_eq!((a.cell, a.hit, a.flags), (b.cell, b.hit, b.flags), "frame {i}");
-    }
+    assert_same_messages(&in_turn, &ahead);
     assert_eq!((stats.frames, stats.sent, stats.camera.delivered), (40, 40, 40));
 }
 

@@ -243,6 +243,10 @@ impl<S: FrameSource, C: Clock> FrameSource for FaultInjector<S, C> {
     fn never_waits(&self) -> bool {
         self.inner.never_waits()
     }
+
+    fn pair_ready(&self) -> bool {
+        self.inner.pair_ready()
+    }
 }
 
 #[cfg(test)]

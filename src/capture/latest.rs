@@ -195,6 +195,11 @@ impl FrameSource for LatestFrame {
     fn dimensions(&self) -> (u32, u32) {
         self.dimensions
     }
+
+    fn pair_ready(&self) -> bool {
+        let slot = self.shared.lock();
+        slot.fresh || slot.done
+    }
 }
 
 impl Drop for LatestFrame {
@@ -310,6 +315,29 @@ mod tests {
         drop(latest);
         let took = start.elapsed();
         assert!(took < Duration::from_millis(200), "the stop took {took:?}");
+    }
+
+    #[test]
+    fn a_pair_is_ready_from_its_arrival_until_it_is_taken() {
+        let wake = Wake::new();
+        let src = Slow {
+            inner: MemorySource::new(vec![StereoFrame::new(4, 4)], 0.1),
+            clock: WakeableClock::new(wake.clone()),
+            next_us: None,
+        };
+        let mut latest = LatestFrame::spawn_waking(src, wake).unwrap();
+        let arrived = Instant::now();
+        while !latest.pair_ready() {
+            assert!(
+                arrived.elapsed() < Duration::from_secs(5),
+                "the first pair never showed"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let mut out = StereoFrame::for_source(&latest);
+        latest.next_pair(&mut out).unwrap();
+        // the next pair is 10 s away
+        assert!(!latest.pair_ready());
     }
 
     #[test]

@@ -5,7 +5,8 @@ use super::{CaptureError, FrameSource, SourceHealth, StereoFrame};
 use crate::clock::monotonic_us;
 
 /// Cycles through its frames for ever (or `limit` pairs), copying each into the caller's buffers.
-/// Timestamps advance by the nominal period from a start time; nothing sleeps.
+/// Timestamps advance by the nominal period from a start time; nothing sleeps. To the loop it is
+/// a camera faster than the loop: live, and a pair always waiting.
 pub struct MemorySource {
     frames: Vec<StereoFrame>,
     period_us: u64,
@@ -65,6 +66,10 @@ impl FrameSource for MemorySource {
         self.frames
             .first()
             .map_or((0, 0), |f| (f.left.width(), f.left.height()))
+    }
+
+    fn pair_ready(&self) -> bool {
+        true
     }
 }
 

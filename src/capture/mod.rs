@@ -48,6 +48,15 @@ pub trait FrameSource {
     fn never_waits(&self) -> bool {
         !self.is_live()
     }
+
+    /// Whether a pair (or an error) is waiting now, so that `next_pair` would return without
+    /// waiting for a capture. The overlapped loop finishes a frame on both workers before it
+    /// waits for the next pair when none is there yet, and overlaps the two only when one is:
+    /// a camera slower than the loop then gets each result as soon as frames in turn would give
+    /// it. A source that cannot tell says no.
+    fn pair_ready(&self) -> bool {
+        self.never_waits()
+    }
 }
 
 impl<S: FrameSource + ?Sized> FrameSource for Box<S> {
@@ -65,6 +74,9 @@ impl<S: FrameSource + ?Sized> FrameSource for Box<S> {
     }
     fn never_waits(&self) -> bool {
         (**self).never_waits()
+    }
+    fn pair_ready(&self) -> bool {
+        (**self).pair_ready()
     }
 }
 

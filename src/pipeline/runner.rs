@@ -3,7 +3,8 @@
 //! never stops the loop, only `stop`, the end of a recording, or a fatal source error do.
 
 use super::{
-    outcome::FrameOutcome, perceive::Perceived, scout::InFlightGuard, stats::LatencyWindow, GazePipeline,
+    estimate::Estimator, outcome::FrameOutcome, perceive::Perceived, scout::InFlightGuard,
+    stats::LatencyWindow, GazePipeline,
 };
 use crate::capture::{CaptureError, FrameSource, Recovery, SourceHealth, StereoFrame};
 use crate::clock::{duration_us, monotonic_us};
@@ -522,7 +523,9 @@ enum Captured {
 /// A source that never waits for a camera (`FrameSource::never_waits`: an unpaced replay) is
 /// read ahead: the worker that has just sent its frame reads the next pair into the buffer it
 /// freed, so the copy or decode is off the perceiving worker's path. A camera is read when its
-/// pair is due, so that pair is the newest.
+/// pair is due, so that pair is the newest; and while it has no pair waiting
+/// (`FrameSource::pair_ready`), the frame in flight is finished first, on both workers, as
+/// frames in turn would: overlapped beside a wait it would only be later, on one worker.
 fn run_overlapped(
     pipeline: &mut GazePipeline,
     source: &mut (dyn FrameSource + Send),
@@ -565,6 +568,14 @@ fn run_overlapped(
             read => read,
         };
         let read_next = matches!(pair, Some(Ok(()))) && wanted(true);
+        // No pair waiting: nothing to overlap with yet, so the frame in flight is finished now.
+        if capture && !read_ahead && !source.pair_ready() {
+            if let Some(frame) = in_flight.take() {
+                if !send_in_flight(pipeline.halves().1, frame, held, &mut state, sink, hook)? {
+                    pipeline.halves().0.lose_right_view();
+                }
+            }
+        }
         let (reads_now, reads_ahead) = if read_ahead {
             (None, Some(&mut *source))
         } else {
@@ -597,17 +608,10 @@ fn run_overlapped(
                 }))
             },
             || -> Result<Concluded, InferError> {
-                let mut right_found = true;
-                if let Some(InFlight {
-                    mut outcome,
-                    seen,
-                    receipt,
-                    _counted,
-                }) = landing
-                {
-                    right_found = back.conclude(seen.as_ref(), &held.left, &held.right, &mut outcome)?;
-                    state.deliver(&outcome, receipt, sink, hook);
-                }
+                let right_found = match landing {
+                    Some(frame) => send_in_flight(back, frame, held, &mut state, sink, hook)?,
+                    None => true,
+                };
                 // `held` is free now; the next turn perceives it
                 let read = match reads_ahead {
                     Some(src) if read_next => Some(src.next_pair(held)),
@@ -637,6 +641,27 @@ fn run_overlapped(
         state.poll_heartbeat(source, sink);
     }
     Ok(state.finish(source))
+}
+
+/// Estimates the frame in flight from its pair in `held` and sends its result; false when the
+/// epipolar match refused it.
+fn send_in_flight(
+    back: &mut Estimator,
+    frame: InFlight,
+    held: &StereoFrame,
+    state: &mut LoopState,
+    sink: &mut (dyn CellSink + Send),
+    hook: &mut (dyn FrameHook + Send),
+) -> Result<bool, InferError> {
+    let InFlight {
+        mut outcome,
+        seen,
+        receipt,
+        _counted,
+    } = frame;
+    let right_found = back.conclude(seen.as_ref(), &held.left, &held.right, &mut outcome)?;
+    state.deliver(&outcome, receipt, sink, hook);
+    Ok(right_found)
 }
 
 /// What one turn's estimating half brought: whether the match found the right view, and the
