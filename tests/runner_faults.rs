@@ -11,7 +11,7 @@ use nico_gaze::capture::fault::{FaultConfig, FaultInjector};
 use nico_gaze::capture::latest::LatestFrame;
 use nico_gaze::capture::memory::MemorySource;
 use nico_gaze::capture::reconnect::Reconnect;
-use nico_gaze::capture::{CaptureError, FrameSource, SourceHealth, StereoFrame};
+use nico_gaze::capture::CaptureError;
 use nico_gaze::clock::monotonic_us;
 use nico_gaze::link::{
     encode_frame, CellSink, FrameDecoder, GazeFlags, HealthFlags, LinkError, Message, StatusRepr,
@@ -152,31 +152,14 @@ fn fresh_results_are_not_flagged_stale() {
     }
 }
 
-/// An unpaced replay: frames stamped on a virtual timeline (k / fps from a start), not live.
-struct Unpaced(MemorySource);
-
-impl FrameSource for Unpaced {
-    fn next_pair(&mut self, out: &mut StereoFrame) -> Result<(), CaptureError> {
-        self.0.next_pair(out)
-    }
-    fn health(&self) -> SourceHealth {
-        self.0.health()
-    }
-    fn dimensions(&self) -> (u32, u32) {
-        self.0.dimensions()
-    }
-    fn is_live(&self) -> bool {
-        false
-    }
-}
-
 #[test]
 fn an_unpaced_replay_stamps_status_on_the_gaze_timeline() {
     for overlap in [false, true] {
         let mut p = patient_pipeline(overlap);
         // 1000 fps virtual: the timeline runs far ahead of the real processing time.
         let start = 5_000_000;
-        let mut source = Unpaced(MemorySource::starting_at(replay_frames(2), 1000.0, start).with_limit(4));
+        let mut source =
+            Posing::unpaced(MemorySource::starting_at(replay_frames(2), 1000.0, start).with_limit(4));
         let mut sink = Recorder::default();
         run(
             &mut p,

@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use nico_gaze::capture::memory::MemorySource;
-use nico_gaze::capture::{CaptureError, FrameSource, SourceHealth, StereoFrame};
+use nico_gaze::capture::FrameSource;
 use nico_gaze::link::{CellSink, GazeRepr, LinkError, Message};
 use nico_gaze::pipeline::runner::{run, RunOptions, RunStats};
 use nico_gaze::pipeline::{PipelineConfig, Profile};
@@ -22,44 +22,6 @@ impl CellSink for Gazes {
             self.0.push(*g);
         }
         Ok(())
-    }
-}
-
-/// A source that always has its next pair (as an unpaced replay): the overlapped loop reads it
-/// ahead, on the worker that has just sent a frame.
-struct AlwaysReady(MemorySource);
-
-impl FrameSource for AlwaysReady {
-    fn next_pair(&mut self, out: &mut StereoFrame) -> Result<(), CaptureError> {
-        self.0.next_pair(out)
-    }
-    fn health(&self) -> SourceHealth {
-        self.0.health()
-    }
-    fn dimensions(&self) -> (u32, u32) {
-        self.0.dimensions()
-    }
-    fn never_waits(&self) -> bool {
-        true
-    }
-}
-
-/// A camera slower than the loop: no pair is ever waiting when the loop looks, so the overlapped
-/// loop finishes each frame before it waits for the next pair.
-struct SlowCamera(MemorySource);
-
-impl FrameSource for SlowCamera {
-    fn next_pair(&mut self, out: &mut StereoFrame) -> Result<(), CaptureError> {
-        self.0.next_pair(out)
-    }
-    fn health(&self) -> SourceHealth {
-        self.0.health()
-    }
-    fn dimensions(&self) -> (u32, u32) {
-        self.0.dimensions()
-    }
-    fn pair_ready(&self) -> bool {
-        false
     }
 }
 
@@ -131,7 +93,7 @@ fn overlapped_frames_send_what_frames_in_turn_send() {
 fn a_camera_slower_than_the_loop_gets_what_frames_in_turn_send() {
     let stop = AtomicBool::new(false);
     let (in_turn, _) = run_stream(Profile::Light, false, 40, &stop);
-    let source = SlowCamera(MemorySource::starting_at(replay_frames(40), 30.0, 0).with_limit(40));
+    let source = Posing::slow_camera(MemorySource::starting_at(replay_frames(40), 30.0, 0).with_limit(40));
     let (slow, stats) = run_source(Profile::Light, true, source, None, &stop);
     assert_eq!(slow.len(), 40, "one message a frame");
     assert_same_messages(&in_turn, &slow);
@@ -144,7 +106,7 @@ fn a_source_read_ahead_sends_what_frames_in_turn_send_and_reads_no_pair_too_many
     let (in_turn, _) = run_stream(Profile::Light, false, 40, &stop);
     // No limit of its own: the loop's frame count alone ends the run, so a pair read ahead past
     // the last frame would show in the source's count.
-    let source = AlwaysReady(MemorySource::starting_at(replay_frames(40), 30.0, 0));
+    let source = Posing::always_ready(MemorySource::starting_at(replay_frames(40), 30.0, 0));
     let (ahead, stats) = run_source(Profile::Light, true, source, Some(40), &stop);
     assert_eq!(ahead.len(), 40, "one message a frame");
     assert_same_messages(&in_turn, &ahead);

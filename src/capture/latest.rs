@@ -297,17 +297,22 @@ mod tests {
         }
     }
 
-    /// Issue #14: the drop joined a thread asleep until the next frame, so `run` over a slow paced
-    /// replay printed its final line and then did not exit.
-    #[test]
-    fn dropping_interrupts_a_slow_sources_wait() {
+    /// A [`Slow`] camera behind its capture thread, the thread's waits wakeable by the drop.
+    fn slow_camera() -> LatestFrame {
         let wake = Wake::new();
         let src = Slow {
             inner: MemorySource::new(vec![StereoFrame::new(4, 4)], 0.1),
             clock: WakeableClock::new(wake.clone()),
             next_us: None,
         };
-        let mut latest = LatestFrame::spawn_waking(src, wake).unwrap();
+        LatestFrame::spawn_waking(src, wake).unwrap()
+    }
+
+    /// Issue #14: the drop joined a thread asleep until the next frame, so `run` over a slow paced
+    /// replay printed its final line and then did not exit.
+    #[test]
+    fn dropping_interrupts_a_slow_sources_wait() {
+        let mut latest = slow_camera();
         latest.next(Duration::from_secs(5)).unwrap();
         // the thread is now asleep until the second pair, 10 s away
         std::thread::sleep(Duration::from_millis(20));
@@ -319,13 +324,7 @@ mod tests {
 
     #[test]
     fn a_pair_is_ready_from_its_arrival_until_it_is_taken() {
-        let wake = Wake::new();
-        let src = Slow {
-            inner: MemorySource::new(vec![StereoFrame::new(4, 4)], 0.1),
-            clock: WakeableClock::new(wake.clone()),
-            next_us: None,
-        };
-        let mut latest = LatestFrame::spawn_waking(src, wake).unwrap();
+        let mut latest = slow_camera();
         let arrived = Instant::now();
         while !latest.pair_ready() {
             assert!(

@@ -163,3 +163,70 @@ pub fn pipeline_with(config: PipelineConfig) -> GazePipeline {
     let models = ModelSet::load(&config).unwrap();
     GazePipeline::new(config, calib, models).unwrap()
 }
+
+// ---- sources that pose as a kind of camera ----
+
+use nico_gaze::capture::memory::MemorySource;
+use nico_gaze::capture::{CaptureError, SourceHealth};
+
+/// Frames from memory, answering the loop's questions about the source as the kind of source it
+/// stands for (a bare `MemorySource` is a live camera faster than the loop).
+pub struct Posing {
+    pub inner: MemorySource,
+    pub live: bool,
+    pub never_waits: bool,
+    pub pair_ready: bool,
+}
+
+impl Posing {
+    /// An unpaced replay: virtual timestamps, the next pair always there.
+    pub fn unpaced(inner: MemorySource) -> Self {
+        Self {
+            inner,
+            live: false,
+            never_waits: true,
+            pair_ready: true,
+        }
+    }
+
+    /// A camera slower than the loop: live, and no pair waiting whenever the loop looks.
+    pub fn slow_camera(inner: MemorySource) -> Self {
+        Self {
+            inner,
+            live: true,
+            never_waits: false,
+            pair_ready: false,
+        }
+    }
+
+    /// A live source that always has its next pair (the bench's unpaced camera): read ahead.
+    pub fn always_ready(inner: MemorySource) -> Self {
+        Self {
+            inner,
+            live: true,
+            never_waits: true,
+            pair_ready: true,
+        }
+    }
+}
+
+impl FrameSource for Posing {
+    fn next_pair(&mut self, out: &mut StereoFrame) -> Result<(), CaptureError> {
+        self.inner.next_pair(out)
+    }
+    fn health(&self) -> SourceHealth {
+        self.inner.health()
+    }
+    fn dimensions(&self) -> (u32, u32) {
+        self.inner.dimensions()
+    }
+    fn is_live(&self) -> bool {
+        self.live
+    }
+    fn never_waits(&self) -> bool {
+        self.never_waits
+    }
+    fn pair_ready(&self) -> bool {
+        self.pair_ready
+    }
+}
