@@ -86,21 +86,41 @@ fn patient_pipeline(overlap: bool) -> nico_gaze::pipeline::GazePipeline {
     })
 }
 
+/// How the loop meets its source in [`run_through_faults`]: frames in turn, overlapped behind a
+/// camera faster than the loop, or overlapped and read ahead (a source that never waits).
+#[derive(Debug, Clone, Copy)]
+enum Loop {
+    InTurn,
+    Overlapped,
+    ReadAhead,
+}
+
+const LOOPS: [Loop; 3] = [Loop::InTurn, Loop::Overlapped, Loop::ReadAhead];
+
 /// `pairs` pairs of the bundled stream through `config`'s faults (seeded) and the loop, to the
 /// end of the stream: what the run counted and what reached the robot.
 fn run_through_faults(
-    overlap: bool,
+    mode: Loop,
     pairs: u64,
     config: FaultConfig,
     seed: u64,
     options: RunOptions,
 ) -> (nico_gaze::pipeline::runner::RunStats, Recorder) {
-    let mut p = patient_pipeline(overlap);
+    let mut p = patient_pipeline(!matches!(mode, Loop::InTurn));
     let frames = MemorySource::new(replay_frames(2), 30.0).with_limit(pairs);
-    let mut source = FaultInjector::new(frames, config, seed).unwrap();
     let mut sink = Recorder::default();
-    let stats = run(&mut p, &mut source, &mut sink, &AtomicBool::new(false), options).unwrap();
-    (stats, sink)
+    let stop = AtomicBool::new(false);
+    let stats = match mode {
+        Loop::ReadAhead => {
+            let mut source = FaultInjector::new(Posing::always_ready(frames), config, seed).unwrap();
+            run(&mut p, &mut source, &mut sink, &stop, options)
+        }
+        _ => {
+            let mut source = FaultInjector::new(frames, config, seed).unwrap();
+            run(&mut p, &mut source, &mut sink, &stop, options)
+        }
+    };
+    (stats.unwrap(), sink)
 }
 
 fn every_frame_status() -> RunOptions {
@@ -189,21 +209,21 @@ fn an_unpaced_replay_stamps_status_on_the_gaze_timeline() {
 
 #[test]
 fn a_lost_camera_keeps_heartbeats_going_with_its_health_flag() {
-    for overlap in [false, true] {
+    for mode in LOOPS {
         let config = FaultConfig {
             disconnect: 0.5,
             disconnect_calls: 2,
             ..FaultConfig::default()
         };
-        let (stats, sink) = run_through_faults(overlap, 6, config, 7, every_frame_status());
+        let (stats, sink) = run_through_faults(mode, 6, config, 7, every_frame_status());
         assert!(
             stats.capture_reconnects >= 2,
-            "{} reconnects",
+            "{mode:?}: {} reconnects",
             stats.capture_reconnects
         );
         assert_eq!(
             stats.frames, 6,
-            "every frame after the reconnects is still processed"
+            "{mode:?}: every frame after the reconnects is still processed"
         );
         let reconnecting = sink
             .statuses()
@@ -211,7 +231,7 @@ fn a_lost_camera_keeps_heartbeats_going_with_its_health_flag() {
             .count();
         assert!(
             reconnecting >= 2,
-            "{reconnecting} heartbeats flagged the lost camera"
+            "{mode:?}: {reconnecting} heartbeats flagged the lost camera"
         );
         assert!(sink.statuses().any(|s| s.health.contains(HealthFlags::CAMERA_OK)));
     }
@@ -219,16 +239,29 @@ fn a_lost_camera_keeps_heartbeats_going_with_its_health_flag() {
 
 #[test]
 fn corrupt_and_truncated_frames_are_skipped_and_counted() {
-    for overlap in [false, true] {
+    let mut sent_pairs: Vec<Vec<u64>> = Vec::new();
+    for mode in LOOPS {
         let config = FaultConfig {
             truncate: 0.4,
             ..FaultConfig::default()
         };
-        let (stats, _) = run_through_faults(overlap, 8, config, 3, RunOptions::default());
-        assert!(stats.capture_skipped >= 1, "nothing was truncated with this seed");
+        let (stats, sink) = run_through_faults(mode, 8, config, 3, RunOptions::default());
+        assert!(
+            stats.capture_skipped >= 1,
+            "{mode:?}: nothing was truncated with this seed"
+        );
         // Each of the 8 source pairs is either processed or skipped, and every processed one is sent.
-        assert_eq!(stats.frames + stats.capture_skipped, 8);
-        assert_eq!(stats.sent, stats.frames);
+        assert_eq!(stats.frames + stats.capture_skipped, 8, "{mode:?}");
+        assert_eq!(stats.sent, stats.frames, "{mode:?}");
+        // The seed fixes which pairs are cut: every loop sends the others, and no cut one. Each
+        // run's source starts its clock when made, so pairs are told apart by their distance
+        // from the first one sent.
+        let start = sink.gaze().next().map_or(0, |g| g.timestamp_us);
+        let stamps: Vec<u64> = sink.gaze().map(|g| g.timestamp_us - start).collect();
+        if let Some(first) = sent_pairs.first() {
+            assert_eq!(&stamps, first, "{mode:?}: the pairs sent");
+        }
+        sent_pairs.push(stamps);
     }
 }
 
