@@ -6,6 +6,7 @@ mod network;
 mod rten_engine;
 mod spec;
 mod tract_engine;
+mod tract_rewrite;
 
 pub use network::{Network, Pool};
 pub use spec::{Engine, ModelSpec, Task, TensorSpec};

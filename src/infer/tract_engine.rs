@@ -65,9 +65,13 @@ impl TractNet {
                 .set_input_fact(i, f32::fact(&input.shape).into())
                 .map_err(|e| tract_error(name, e))?;
         }
-        let typed = model
-            .into_optimized()
+        let mut typed = model
+            .into_typed()
+            .and_then(|m| m.into_decluttered())
             .map_err(|e| mismatch(format!("the spec's input shapes do not fit: {e}")))?;
+        let pools = super::tract_rewrite::swap_max_pools(&mut typed).map_err(|e| tract_error(name, e))?;
+        tracing::debug!(model = %name, pools, "max pools swapped for MaxPool2x2");
+        let typed = typed.into_optimized().map_err(|e| tract_error(name, e))?;
         if typed.outputs.len() != spec.outputs.len() {
             return Err(mismatch(format!(
                 "it has {} outputs, the spec declares {}",
