@@ -156,6 +156,33 @@ parity!(
     "retinaface_mnet025_640x360"
 );
 
+/// tract runs the MediaPipe networks with our pools and PReLU (`infer::tract_ops`), so the
+/// parity tests above check those ops on real graphs; a tract upgrade that changed the
+/// decluttered graph and silently stopped the swap fails here.
+#[test]
+fn the_mediapipe_networks_run_our_pools_and_prelus_on_tract() {
+    for (name, prelus) in [
+        ("face_mesh_192", true),
+        ("iris_64", true),
+        ("blazeface_short_128", false),
+        ("blazeface_full_192", false),
+    ] {
+        let spec = ModelSpec::load(&root().join(format!("models/{name}.toml"))).unwrap();
+        let net = Network::load(spec.on_engine(Engine::Tract)).unwrap();
+        let ops: Vec<String> = net.nodes().into_iter().map(|(_, op)| op).collect();
+        let count = |op: &str| ops.iter().filter(|o| o.as_str() == op).count();
+        assert!(count("MaxPool2x2") > 0, "{name}: {ops:?}");
+        assert!(
+            ops.iter().all(|o| !o.contains("MaxPool") || o == "MaxPool2x2"),
+            "{name}: {ops:?}"
+        );
+        if prelus {
+            assert!(count("PerChannelPrelu") > 0, "{name}: {ops:?}");
+            assert!(ops.iter().all(|o| !o.contains("Min+Mul")), "{name}: {ops:?}");
+        }
+    }
+}
+
 /// rten 0.27 has no QLinearConv: the int8 ETH-XGaze graph is refused at load, naming rten, the
 /// model and the op, instead of failing on the first frame.
 #[test]

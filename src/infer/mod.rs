@@ -6,7 +6,7 @@ mod network;
 mod rten_engine;
 mod spec;
 mod tract_engine;
-mod tract_rewrite;
+mod tract_ops;
 
 pub use network::{Network, Pool};
 pub use spec::{Engine, ModelSpec, Task, TensorSpec};

@@ -69,10 +69,8 @@ impl TractNet {
             .into_typed()
             .and_then(|m| m.into_decluttered())
             .map_err(|e| mismatch(format!("the spec's input shapes do not fit: {e}")))?;
-        let (pools, prelus) = super::tract_rewrite::swap_max_pools(&mut typed)
-            .and_then(|pools| Ok((pools, super::tract_rewrite::swap_prelus(&mut typed)?)))
-            .map_err(|e| tract_error(name, e))?;
-        tracing::debug!(model = %name, pools, prelus, "tract ops swapped for ours");
+        let swapped = super::tract_ops::swap_ours(&mut typed).map_err(|e| tract_error(name, e))?;
+        tracing::debug!(model = %name, ?swapped, "tract ops swapped for ours");
         let typed = typed.into_optimized().map_err(|e| tract_error(name, e))?;
         if typed.outputs.len() != spec.outputs.len() {
             return Err(mismatch(format!(

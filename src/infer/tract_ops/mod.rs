@@ -1,0 +1,47 @@
+//! Faster ops of ours for the tract ops and op chains that cost the MediaPipe networks most,
+//! swapped in at load after tract's declutter pass (`bench profile` shows where tract's time
+//! goes; docs/PERFORMANCE.md). Each computes the same values as what it replaces, so the ONNX
+//! files, their specs and the parity fixtures stay those of the conversion; rten gets the
+//! graph as it is.
+
+mod max_pool;
+mod prelu;
+
+use tract_onnx::prelude::*;
+
+/// How many nodes of each kind [`swap_ours`] replaced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Swapped {
+    pub pools: usize,
+    pub prelus: usize,
+}
+
+/// Swaps every node one of our ops covers, in a decluttered model.
+pub(super) fn swap_ours(model: &mut TypedModel) -> TractResult<Swapped> {
+    Ok(Swapped {
+        pools: max_pool::swap_max_pools(model)?,
+        prelus: prelu::swap_prelus(model)?,
+    })
+}
+
+#[cfg(test)]
+mod testing {
+    use tract_onnx::prelude::*;
+
+    /// The model's output for `input`: shape and values.
+    pub fn run(model: TypedModel, input: &Tensor) -> (Vec<usize>, Vec<f32>) {
+        let plan = model.into_optimized().unwrap().into_runnable().unwrap();
+        let out = plan.run(tvec!(input.clone().into())).unwrap().remove(0);
+        let view = out.to_plain_array_view::<f32>().unwrap();
+        (view.shape().to_vec(), view.iter().copied().collect())
+    }
+
+    /// Random values with ties (a small set of levels), so "which of two equal values" and
+    /// negative numbers are both exercised.
+    pub fn input(shape: &[usize]) -> Tensor {
+        let mut rng = crate::rng::SplitMix64::new(7);
+        let len = shape.iter().product();
+        let values: Vec<f32> = (0..len).map(|_| (rng.below(9) as f32 - 4.0) * 0.37).collect();
+        Tensor::from_shape(shape, &values).unwrap()
+    }
+}
