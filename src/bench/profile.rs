@@ -169,7 +169,10 @@ mod tests {
         assert_eq!(profiles.len(), 1);
         let p = &profiles[0];
         let spec = crate::infer::ModelSpec::load(&models.join("mpiigaze_resnet_preact.toml")).unwrap();
-        let nodes = Network::load(spec).unwrap().nodes().len();
+        let nodes = Network::load(spec.on_engine(Engine::Tract))
+            .unwrap()
+            .nodes()
+            .len();
         assert_eq!(p.ops.iter().map(|o| o.nodes).sum::<usize>(), nodes);
         assert!(p.total_ms > 0.0 && p.ops.iter().all(|o| o.ms >= 0.0));
         assert!(p.ops.windows(2).all(|w| w[0].ms >= w[1].ms), "slowest first");
