@@ -5,10 +5,11 @@ use tract_onnx::tract_core::internal::*;
 use tract_onnx::tract_core::ops::cnn::MaxPool;
 use tract_onnx::tract_core::{args_1, as_op, op_as_typed_op, op_out_of_plan};
 
-/// Replaces every 2×2, stride-2 f32 `MaxPool` with no padding to add over the last two axes (channels
-/// first) with even sides by [`MaxPool2x2`]. tract lowers such a pool to a loop that tests
-/// bounds for every tap, ~2 ns an input value: the face mesh's five pools took 0.6 ms of its
-/// 4.8 (docs/PERFORMANCE.md, `bench profile`). Returns how many pools were replaced.
+/// Replaces by [`MaxPool2x2`] every 2×2, stride-2 f32 `MaxPool` over the last two axes
+/// (channels first) whose sides are even and that has no padding to add. tract lowers such a
+/// pool to a loop that tests bounds for every tap, ~2 ns an input value: the face mesh's five
+/// pools took 0.6 ms of its 4.8 (docs/PERFORMANCE.md, `bench profile`). Returns how many
+/// pools were replaced.
 pub(super) fn swap_max_pools(model: &mut TypedModel) -> TractResult<usize> {
     let mut swapped = 0;
     for id in 0..model.nodes.len() {
