@@ -1,4 +1,5 @@
-//! A network on tract: the spec's input shapes fixed, optimised, one state reused per run.
+//! A network on tract: the spec's input shapes fixed, decluttered, our faster ops swapped in
+//! (`tract_ops`), optimised, one state reused per run.
 //! tract takes its inputs by value and allocates inside every run (docs/PERFORMANCE.md).
 
 use super::{spec::ModelSpec, InferError};
