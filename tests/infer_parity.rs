@@ -114,6 +114,11 @@ parity!(
     "ethxgaze_resnet18_dynint8"
 );
 parity!(
+    ethxgaze_dynint8_on_tract_matches_onnxruntime,
+    Engine::Tract,
+    "ethxgaze_resnet18_dynint8"
+);
+parity!(
     mpiigaze_matches_onnxruntime,
     Engine::Tract,
     "mpiigaze_resnet_preact"
@@ -181,6 +186,22 @@ fn the_mediapipe_networks_run_our_pools_and_prelus_on_tract() {
             assert!(ops.iter().all(|o| !o.contains("Min+Mul")), "{name}: {ops:?}");
         }
     }
+}
+
+/// tract runs the dynamic-int8 ETH-XGaze with every `ConvInteger` chain fused into our op
+/// (`infer::tract_ops::quant_conv`; tract cannot load the graph otherwise), so the parity test
+/// above checks the op on the real graph; a change of the quantiser's pattern fails here.
+#[test]
+fn the_dynamic_int8_network_runs_every_convolution_fused_on_tract() {
+    let spec = ModelSpec::load(&root().join("models/ethxgaze_resnet18_dynint8.toml")).unwrap();
+    let net = Network::load(spec.on_engine(Engine::Tract)).unwrap();
+    let ops: Vec<String> = net.nodes().into_iter().map(|(_, op)| op).collect();
+    let fused = ops.iter().filter(|o| o.as_str() == "QuantConv").count();
+    assert_eq!(fused, 19, "{ops:?}");
+    assert!(
+        ops.iter().all(|o| !o.contains("Quantize") && !o.contains("Cast")),
+        "{ops:?}"
+    );
 }
 
 /// rten 0.27 has no QLinearConv: the int8 ETH-XGaze graph is refused at load, naming rten, the

@@ -165,9 +165,10 @@ fn int8_eth_xgaze_in_tract_stays_within_1_5_degrees_of_f32_on_real_faces() {
     int8_against_f32("ethxgaze_resnet18_int8", 1.5);
 }
 
-/// The accurate profile's gaze network: the bound, ≤ 1° from f32 on every input.
+/// The accurate profile's gaze network on the engine its spec picks here (tract with our fused
+/// convolution where the CPU has AMX, else rten): the bound, ≤ 1° from f32 on every input.
 #[test]
-fn dynamic_int8_eth_xgaze_on_rten_stays_within_1_degree_of_f32_on_real_faces() {
+fn dynamic_int8_eth_xgaze_on_its_engine_stays_within_1_degree_of_f32_on_real_faces() {
     int8_against_f32("ethxgaze_resnet18_dynint8", 1.0);
 }
 

@@ -2,6 +2,7 @@
 //! checksum and signature checks, and runs into preallocated tensors. Pre/post-processing lives
 //! in `vision`.
 
+pub mod cpu;
 mod network;
 mod rten_engine;
 mod spec;

@@ -123,6 +123,10 @@ pub struct ModelSpec {
     /// `"tract"` or `"rten"`, read as text so an unknown name gets our error; see [`ModelSpec::engine`].
     #[serde(default, rename = "engine")]
     engine_name: Option<String>,
+    /// The engine where the CPU has AMX int8 tiles ([`super::cpu::amx_int8`]), when that is
+    /// another: tract runs the dynamic-int8 convolutions on them with an op of ours.
+    #[serde(default)]
+    engine_with_amx: Option<String>,
     pub licence: String,
     pub input: TensorSpec,
     #[serde(default)]
@@ -166,6 +170,13 @@ impl ModelSpec {
         spec.validate().map_err(|e| spec.error(e.to_string()))?;
         if let Some(name) = &spec.engine_name {
             spec.engine = Engine::parse("engine", name).map_err(|e| spec.error(e.to_string()))?;
+        }
+        if let Some(name) = &spec.engine_with_amx {
+            let engine = Engine::parse("engine_with_amx", name).map_err(|e| spec.error(e.to_string()))?;
+            if super::cpu::amx_int8() {
+                spec.engine = engine;
+                spec.engine_name = Some(name.clone());
+            }
         }
         Ok(spec)
     }
@@ -367,5 +378,24 @@ mod tests {
         }
         let message = engine("engine = 2").unwrap_err().to_string();
         assert!(message.contains("engine"), "{message}");
+    }
+
+    /// `engine_with_amx` wins where this CPU has AMX int8 tiles and is ignored elsewhere; a
+    /// wrong name is refused on every CPU.
+    #[test]
+    fn the_amx_engine_is_taken_only_where_the_cpu_has_amx() {
+        let engine = |line| ModelSpec::load(&spec_with(with_engine_line(line))).map(|s| s.engine());
+        let on_amx = engine("engine = \"rten\"\nengine_with_amx = \"tract\"").unwrap();
+        let expected = if crate::infer::cpu::amx_int8() {
+            Engine::Tract
+        } else {
+            Engine::Rten
+        };
+        assert_eq!(on_amx, expected);
+        let message = engine("engine_with_amx = \"amx\"").unwrap_err().to_string();
+        assert!(
+            message.contains("`engine_with_amx`") && message.contains("\"tract\", \"rten\""),
+            "{message}"
+        );
     }
 }

@@ -43,8 +43,18 @@ impl TractNet {
             model: name.clone(),
             what,
         };
-        let mut model = tract_onnx::onnx()
-            .model_for_read(&mut &bytes[..])
+        let mut onnx = tract_onnx::onnx();
+        super::tract_ops::register(&mut onnx);
+        let mut proto = onnx
+            .proto_model_for_read(&mut &bytes[..])
+            .map_err(|e| tract_error(name, e))?;
+        let fused = proto
+            .graph
+            .as_mut()
+            .map_or(0, super::tract_ops::fuse_dynamic_int8);
+        tracing::debug!(model = %name, fused, "dynamic int8 convolutions fused");
+        let mut model = onnx
+            .model_for_proto_model(&proto)
             .map_err(|e| tract_error(name, e))?;
         let declared: Vec<_> = spec.inputs().collect();
         if model.inputs.len() != declared.len() {

@@ -6,6 +6,9 @@
 
 mod max_pool;
 mod prelu;
+mod quant_conv;
+
+pub(super) use quant_conv::{fuse_dynamic_int8, register};
 
 use tract_onnx::prelude::*;
 
