@@ -1,6 +1,6 @@
-//! The live loop with consecutive frames overlapped (`overlap_frames`, the light profile's
-//! default) sends what the loop that runs them in turn sends: the same cells, hits and flags for
-//! every frame, in order, each once; and it ends, stops and counts like it.
+//! The live loop with consecutive frames overlapped (`overlap_frames`, the default when the gaze
+//! network runs on one thread) sends what the loop that runs them in turn sends: the same cells,
+//! hits and flags for every frame, in order, each once; and it ends, stops and counts like it.
 
 mod common;
 
@@ -48,7 +48,7 @@ fn run_source(
         max_age_ms: 60_000,
         ..PipelineConfig::default()
     });
-    assert_eq!(pipeline.config().overlaps_frames(), overlap);
+    assert_eq!(pipeline.overlaps_frames(), overlap);
     let mut sink = Gazes::default();
     let options = RunOptions {
         max_frames,
@@ -113,23 +113,19 @@ fn a_source_read_ahead_sends_what_frames_in_turn_send_and_reads_no_pair_too_many
     assert_eq!((stats.frames, stats.sent, stats.camera.delivered), (40, 40, 40));
 }
 
+/// Frames overlap when the gaze network leaves the other core free (one thread), unless the
+/// settings say otherwise either way.
 #[test]
-fn the_accurate_profile_runs_frames_in_turn_unless_told() {
-    let base = PipelineConfig {
-        profile: Profile::Accurate,
-        ..PipelineConfig::default()
-    };
-    assert!(!base.overlaps_frames());
-    assert!(PipelineConfig {
-        profile: Profile::Light,
+fn frames_overlap_when_the_gaze_network_runs_on_one_thread_unless_told() {
+    let base = PipelineConfig::default();
+    assert!(base.overlaps_frames(1));
+    assert!(!base.overlaps_frames(2));
+    let told = |overlap| PipelineConfig {
+        overlap_frames: Some(overlap),
         ..base.clone()
-    }
-    .overlaps_frames());
-    assert!(PipelineConfig {
-        overlap_frames: Some(true),
-        ..base
-    }
-    .overlaps_frames());
+    };
+    assert!(told(true).overlaps_frames(2));
+    assert!(!told(false).overlaps_frames(1));
 }
 
 #[test]

@@ -111,7 +111,7 @@ impl Variant {
         } else {
             "no gaze reuse"
         };
-        let overlap = if config.overlaps_frames() {
+        let overlap = if pipeline.overlaps_frames() {
             "frames overlapped, "
         } else {
             ""

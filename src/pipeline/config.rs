@@ -175,12 +175,14 @@ impl PipelineConfig {
         self.tracking && self.redetect_every > 0 && self.background_scan
     }
 
-    /// Whether the live loop overlaps consecutive frames: as set, else for the light profile
-    /// only. Its halves are alike (perception ~5 ms, estimation ~3 ms: 127 → 171 fps unpaced,
-    /// docs/PERFORMANCE.md); the accurate profile's estimation takes both cores for its gaze
-    /// network, and a perception beside it only delays that (20 Hz p50 35 → 37 ms).
-    pub fn overlaps_frames(&self) -> bool {
-        self.overlap_frames.unwrap_or(self.profile == Profile::Light)
+    /// Whether the live loop overlaps consecutive frames, the gaze network running on
+    /// `gaze_threads`: as set, else when that network leaves the other core free (one thread).
+    /// Then the halves are alike (light: perception ~5 ms, estimation ~3 ms, 127 → 171 fps
+    /// unpaced; accurate on tract with AMX: ~8 and ~20 ms, 29 → 44 fps); a gaze network on both
+    /// cores (rten's ETH-XGaze without AMX) is only delayed by a perception beside it (20 Hz p50
+    /// 35 → 37 ms), docs/PERFORMANCE.md.
+    pub fn overlaps_frames(&self, gaze_threads: usize) -> bool {
+        self.overlap_frames.unwrap_or(gaze_threads <= 1)
     }
 
     /// The defaults with `profile`: what a command starts from before a settings file or flags.

@@ -470,7 +470,7 @@ fn run_on_workers(
     options: RunOptions,
     hook: &mut (dyn FrameHook + Send),
 ) -> Result<RunStats, RunError> {
-    if pipeline.config().overlaps_frames() {
+    if pipeline.overlaps_frames() {
         return run_overlapped(pipeline, source, sink, stop, options, hook);
     }
     let (w, h) = source.dimensions();

@@ -98,6 +98,12 @@ impl GazePipeline {
         self.back.gaze().network().threads()
     }
 
+    /// Whether the live loop overlaps consecutive frames ([`PipelineConfig::overlaps_frames`]
+    /// for this gaze network's threads).
+    pub fn overlaps_frames(&self) -> bool {
+        self.config.overlaps_frames(self.gaze_threads())
+    }
+
     /// Head pose (face model → left camera) of the last frame that got one; `None` after
     /// [`Self::reset`] or a frame without one. Lets the evaluation run other gaze models on the
     /// same landmarks.

@@ -1,4 +1,6 @@
-//! 2×2 stride-2 max pooling. tract lowers it to a loop that tests bounds at every tap.
+//! Max pooling over the last two axes. tract lowers it to a loop that tests bounds at every
+//! tap: the 2×2 stride-2 pools of the MediaPipe networks get [`MaxPool2x2`], others (ResNet's
+//! padded 3×3 stride-2 stem pool) [`MaxPoolRows`].
 
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
@@ -22,6 +24,59 @@ pub(super) fn swap_max_pools(model: &mut TypedModel) -> TractResult<usize> {
         swapped += 1;
     }
     Ok(swapped)
+}
+
+/// Replaces by [`MaxPoolRows`] every other f32 `MaxPool` over the last two axes whose
+/// windows each hold at least one input value: ETH-XGaze's 3×3 stride-2 pool padded by one
+/// took tract 1.5 ms of its 15 (`bench profile`). Returns how many pools were replaced.
+pub(super) fn swap_row_pools(model: &mut TypedModel) -> TractResult<usize> {
+    let mut swapped = 0;
+    for id in 0..model.nodes.len() {
+        let node = &model.nodes[id];
+        let Some(op) = row_pool(model, node)? else {
+            continue;
+        };
+        let patch = TypedModelPatch::replace_single_op(model, node, &node.inputs, op)?;
+        patch.apply(model)?;
+        swapped += 1;
+    }
+    Ok(swapped)
+}
+
+/// The [`MaxPoolRows`] that computes what `node` does, when there is one.
+fn row_pool(model: &TypedModel, node: &TypedNode) -> TractResult<Option<MaxPoolRows>> {
+    let Some(pool) = node.op_as::<MaxPool>() else {
+        return Ok(None);
+    };
+    let spec = &pool.pool_spec;
+    let fact = model.outlet_fact(node.inputs[0])?;
+    let Some(shape) = fact.shape.as_concrete() else {
+        return Ok(None);
+    };
+    let rank = shape.len();
+    if fact.datum_type != f32::datum_type()
+        || pool.with_index_outputs.is_some()
+        || rank < 2
+        || spec.data_format.shape(shape.to_vec())?.hw_axes() != (rank - 2..rank)
+        || spec.kernel_shape.len() != 2
+        || spec
+            .dilations
+            .as_deref()
+            .is_some_and(|d| d.iter().any(|&v| v != 1))
+    {
+        return Ok(None);
+    }
+    let strides = spec.strides.as_deref().map_or([1, 1], |s| [s[0], s[1]]);
+    let dims = spec.computed_padding(&shape[rank - 2..]);
+    let kernel = [spec.kernel_shape[0], spec.kernel_shape[1]];
+    let op = MaxPoolRows {
+        kernel,
+        strides,
+        pads: [dims[0].pad_before, dims[1].pad_before],
+        input: [shape[rank - 2], shape[rank - 1]],
+        output: [dims[0].convoluted.to_usize()?, dims[1].convoluted.to_usize()?],
+    };
+    Ok(op.every_window_holds_a_value().then_some(op))
 }
 
 /// Whether `node` is a pool [`MaxPool2x2`] computes the same as.
@@ -123,6 +178,114 @@ fn pool_rows(input: &[f32], pooled: &mut [f32], width: usize) {
     }
 }
 
+/// Max pooling with any window, stride and padding (padding never wins) over the last two
+/// axes of an f32 tensor: each output row's window rows folded into one row first, then each
+/// output value the largest of its window's columns in that row.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub(super) struct MaxPoolRows {
+    kernel: [usize; 2],
+    strides: [usize; 2],
+    /// Padding before each axis (after it is implied by `output`).
+    pads: [usize; 2],
+    input: [usize; 2],
+    output: [usize; 2],
+}
+
+impl MaxPoolRows {
+    /// The input range window `o` of an axis covers.
+    fn window(&self, axis: usize, o: usize) -> std::ops::Range<usize> {
+        let start = (o * self.strides[axis]).saturating_sub(self.pads[axis]);
+        let end = (o * self.strides[axis] + self.kernel[axis]).saturating_sub(self.pads[axis]);
+        start..end.min(self.input[axis])
+    }
+
+    fn every_window_holds_a_value(&self) -> bool {
+        self.strides.iter().all(|&s| s > 0)
+            && (0..2).all(|axis| (0..self.output[axis]).all(|o| !self.window(axis, o).is_empty()))
+    }
+
+    /// The folded row's length: the input row between its padding, room for the last window.
+    fn folded_len(&self) -> usize {
+        (self.output[1] - 1) * self.strides[1] + self.kernel[1]
+    }
+
+    /// One plane. `folded` holds a window's rows folded into one, between padding at -∞ (which
+    /// never wins: every window holds a value), so every column window is `kernel` taps long.
+    fn pool_plane(&self, plane: &[f32], pooled: &mut [f32], folded: &mut [f32]) {
+        let larger = |a: f32, b: f32| if b > a { b } else { a };
+        let width = self.input[1];
+        let [_, kw] = self.kernel;
+        let [_, sx] = self.strides;
+        folded.fill(f32::NEG_INFINITY);
+        let inner = self.pads[1]..self.pads[1] + width.min(self.folded_len() - self.pads[1]);
+        for (oy, out_row) in pooled.chunks_exact_mut(self.output[1]).enumerate() {
+            let rows = self.window(0, oy);
+            let inner = &mut folded[inner.clone()];
+            inner.copy_from_slice(&plane[rows.start * width..][..inner.len()]);
+            for y in rows.start + 1..rows.end {
+                for (f, &v) in inner.iter_mut().zip(&plane[y * width..][..width]) {
+                    *f = larger(*f, v);
+                }
+            }
+            for (ox, out) in out_row.iter_mut().enumerate() {
+                let taps = &folded[ox * sx..][..kw];
+                *out = taps[1..].iter().fold(taps[0], |m, &v| larger(m, v));
+            }
+        }
+    }
+}
+
+impl Op for MaxPoolRows {
+    fn name(&self) -> StaticName {
+        "MaxPoolRows".into()
+    }
+
+    op_as_typed_op!();
+}
+
+impl EvalOp for MaxPoolRows {
+    op_out_of_plan!();
+
+    fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
+        let input = args_1!(inputs);
+        let shape = input.shape();
+        let rank = shape.len();
+        ensure!(
+            rank >= 2 && shape[rank - 2..] == self.input,
+            "MaxPoolRows on {shape:?}, built for {:?}",
+            self.input
+        );
+        let mut pooled_shape = shape.to_vec();
+        pooled_shape[rank - 2..].copy_from_slice(&self.output);
+        let mut output = Tensor::zero::<f32>(&pooled_shape)?;
+        let plain = input.try_as_plain_ram()?;
+        let mut out = output.try_as_plain_ram_mut()?;
+        let mut folded = vec![0f32; self.folded_len()];
+        let [out_h, out_w] = self.output;
+        for (plane, pooled) in plain
+            .as_slice::<f32>()?
+            .chunks_exact(self.input[0] * self.input[1])
+            .zip(out.as_slice_mut::<f32>()?.chunks_exact_mut(out_h * out_w))
+        {
+            self.pool_plane(plane, pooled, &mut folded);
+        }
+        Ok(tvec!(output.into_tvalue()))
+    }
+}
+
+impl TypedOp for MaxPoolRows {
+    fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
+        let mut shape = inputs[0].shape.to_tvec();
+        let rank = shape.len();
+        ensure!(rank >= 2, "MaxPoolRows wants at least two axes");
+        shape[rank - 2] = self.output[0].into();
+        shape[rank - 1] = self.output[1].into();
+        Ok(tvec!(inputs[0].datum_type.fact(shape)))
+    }
+
+    as_op!();
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::testing::{input, run};
@@ -177,6 +340,37 @@ mod tests {
             let rewritten = run(model, &x);
             assert_eq!(rewritten, plain, "{what}");
         }
+    }
+
+    /// Padded, unpadded, odd and strided pools: the same values as tract's own.
+    #[test]
+    fn row_pools_give_the_same_values() {
+        let padded = |b, a| PaddingSpec::Explicit(tvec!(b, b), tvec!(a, a));
+        for (shape, kernel, stride, padding) in [
+            ([1, 3, 9, 8], 3, 2, padded(1, 1)),
+            ([2, 2, 8, 7], 3, 2, padded(1, 0)),
+            ([1, 2, 7, 7], 3, 1, PaddingSpec::Valid),
+            ([1, 2, 6, 10], 2, 2, padded(1, 1)),
+            ([1, 4, 6, 8], 3, 2, PaddingSpec::SameUpper),
+        ] {
+            let what = format!("{shape:?} k{kernel} s{stride} {padding:?}");
+            let x = input(&shape);
+            let plain = run(
+                pool_model(DataFormat::NCHW, &shape, kernel, stride, padding.clone()),
+                &x,
+            );
+            let mut model = pool_model(DataFormat::NCHW, &shape, kernel, stride, padding);
+            assert_eq!(swap_row_pools(&mut model).unwrap(), 1, "{what}");
+            assert_eq!(run(model, &x), plain, "{what}");
+        }
+        let mut channels_last = pool_model(DataFormat::NHWC, &[1, 8, 6, 3], 3, 2, padded(1, 1));
+        assert_eq!(swap_row_pools(&mut channels_last).unwrap(), 0);
+        let mut only_padding = pool_model(DataFormat::NCHW, &[1, 1, 4, 4], 2, 2, padded(2, 2));
+        assert_eq!(
+            swap_row_pools(&mut only_padding).unwrap(),
+            0,
+            "windows of padding alone"
+        );
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! Faster ops of ours for the tract ops and op chains that cost the MediaPipe networks most,
+//! Faster ops of ours for the tract ops and op chains that cost our networks most,
 //! swapped in at load after tract's declutter pass (`bench profile` shows where tract's time
 //! goes; docs/PERFORMANCE.md). Each computes the same values as what it replaces, so the ONNX
 //! files, their specs and the parity fixtures stay those of the conversion; rten gets the
@@ -16,6 +16,7 @@ use tract_onnx::prelude::*;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct Swapped {
     pub pools: usize,
+    pub row_pools: usize,
     pub prelus: usize,
 }
 
@@ -23,6 +24,7 @@ pub(super) struct Swapped {
 pub(super) fn swap_ours(model: &mut TypedModel) -> TractResult<Swapped> {
     Ok(Swapped {
         pools: max_pool::swap_max_pools(model)?,
+        row_pools: max_pool::swap_row_pools(model)?,
         prelus: prelu::swap_prelus(model)?,
     })
 }

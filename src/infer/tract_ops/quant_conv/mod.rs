@@ -256,24 +256,10 @@ impl QuantConv {
                 koffs: &l.koffs,
             }
         };
-        let c_out = self.weights.c_out;
-        // The product and the scaling, each in two halves side by side when tract runs on a pool.
-        let pool = match tract_linalg::multithread::current_tract_executor() {
-            tract_linalg::multithread::Executor::MultiThread(pool) => Some(pool),
-            _ => None,
-        };
-        let half = (l.rows_padded / BLOCK / 2) * BLOCK;
-        let (first, second) = sums.split_at_mut(half * c_out);
-        let later = Rows {
-            base: &rows.base[half * rows.row_stride..],
-            ..rows
-        };
-        let (a, b) = both(
-            pool.as_deref(),
-            || gemm::multiply(self.kernel, &rows, &self.weights, half, first),
-            || gemm::multiply(self.kernel, &later, &self.weights, l.rows_padded - half, second),
-        );
-        a.and(b).map_err(|e| format_err!("QuantConv: {e}"))?;
+        // One thread: two halves side by side on tract's pool ran 13.3 → 18.0 ms here (the
+        // two vCPUs may share one core's AMX unit; docs/PERFORMANCE.md).
+        gemm::multiply(self.kernel, &rows, &self.weights, l.rows_padded, sums)
+            .map_err(|e| format_err!("QuantConv: {e}"))?;
         // The zero points' terms: Σ(x − xz)(w − wz) = Σx(w − 128) + (128 − wz)Σx − xz Σw + k xz wz.
         for (sum, pixel) in pixel_sums.iter_mut().zip(image.chunks_exact(c)) {
             *sum = pixel.iter().fold(0i32, |s, &v| s.wrapping_add(i32::from(v)));
@@ -292,31 +278,22 @@ impl QuantConv {
             out_scale: scale * self.weight_scale,
             xz,
         };
-        let plane = oh * ow;
-        let co_half = (c_out / 2).div_ceil(16) * 16;
-        let (low, high) = output.split_at_mut(co_half.min(c_out) * plane);
-        both(
-            pool.as_deref(),
-            || self.scale_out(&scaling, 0, low),
-            || self.scale_out(&scaling, co_half, high),
-        );
+        self.scale_out(&scaling, output);
         Ok(())
     }
 
-    /// Output channels `co_start..` (as many as `output` has planes): the sums with the zero
-    /// points' terms, scaled and biased. Tiles of 16 pixels × 16 channels: the sums are read a
+    /// The sums with the zero points' terms, scaled and biased, into `output`. Tiles of 16 pixels × 16 channels: the sums are read a
     /// pixel's channels at a time (contiguous, vectorised), then written a channel's pixels at a
     /// time (NCHW).
     #[inline(always)]
-    fn scale_out(&self, s: &Scaling, co_start: usize, output: &mut [f32]) {
+    fn scale_out(&self, s: &Scaling, output: &mut [f32]) {
         const T: usize = 16;
         let [oh, ow] = self.out;
         let plane = oh * ow;
         let c_out = self.weights.c_out;
         let columns = self.layout.columns;
-        let co_end = co_start + output.len() / plane.max(1);
-        for co0 in (co_start..co_end).step_by(T) {
-            let n = T.min(co_end - co0);
+        for co0 in (0..c_out).step_by(T) {
+            let n = T.min(c_out - co0);
             let channel_terms: [i32; T] = std::array::from_fn(|j| {
                 if j < n {
                     s.xz.wrapping_mul(self.weight_sums[co0 + j])
@@ -340,7 +317,7 @@ impl QuantConv {
                         }
                     }
                     for j in 0..n {
-                        let start = (co0 - co_start + j) * plane + oy * ow + ox0;
+                        let start = (co0 + j) * plane + oy * ow + ox0;
                         for (out, scaled) in output[start..start + m].iter_mut().zip(&tile) {
                             *out = scaled[j];
                         }
@@ -357,20 +334,6 @@ struct Scaling<'a> {
     row_terms: &'a [i32],
     out_scale: f32,
     xz: i32,
-}
-
-/// `a` and `b` side by side on `pool`, or one after the other without one.
-fn both<A, B, RA, RB>(pool: Option<&rayon::ThreadPool>, a: A, b: B) -> (RA, RB)
-where
-    A: FnOnce() -> RA + Send,
-    B: FnOnce() -> RB + Send,
-    RA: Send,
-    RB: Send,
-{
-    match pool {
-        Some(pool) => pool.install(|| rayon::join(a, b)),
-        None => (a(), b()),
-    }
 }
 
 /// `DynamicQuantizeLinear`'s scale and zero point for `xs`, as the ONNX operator defines them
