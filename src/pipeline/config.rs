@@ -133,8 +133,8 @@ impl Default for PipelineConfig {
             profile: Profile::Accurate,
             detector: "blazeface_full_192".into(),
             landmarks: "face_mesh_192".into(),
-            // Dynamic int8 on rten (ConvInteger, first conv f32): ≤ 0.92° from f32 on 61 real-face
-            // inputs, 1.3× faster than f32 on rten (docs/PERFORMANCE.md).
+            // Dynamic int8 (ConvInteger, first conv f32): ≤ 0.92° from f32 on real faces; on
+            // tract with AMX tiles 2.6× rten, on rten elsewhere 1.3× its f32 (docs/PERFORMANCE.md).
             accurate_gaze: "ethxgaze_resnet18_dynint8".into(),
             light_gaze: "mpiigaze_resnet_preact".into(),
             primary: PrimaryRule::Nearest,

@@ -162,7 +162,10 @@ impl GazePipeline {
 const MIN_PARALLEL_MS: f64 = 10.0;
 
 /// The start-up probe: whether the gaze network runs clearly faster on `pool` than on one
-/// thread (medians of 7 interleaved runs each, after a warm-up; decided once, logged). Networks under
+/// thread — by a fifth at least, for one thread leaves the other core to the next frame's
+/// perception ([`PipelineConfig::overlaps_frames`]): rten's ETH-XGaze gains 27 % on two, tract's
+/// with the AMX op ~10 % (only its f32 first conv splits), docs/PERFORMANCE.md. Medians of 7
+/// interleaved runs each, after a warm-up; decided once, logged. Networks under
 /// [`MIN_PARALLEL_MS`] stay on one thread whatever a back-to-back probe says: in the loop the
 /// pool's threads have gone to sleep between frames, and waking them costs more than a small
 /// network gains. A failing run says no: the same error then surfaces from the first frame.
@@ -187,7 +190,7 @@ fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
         t.sort_by(f64::total_cmp);
         t[PAIRS / 2]
     });
-    let pays = probed.is_ok() && one >= MIN_PARALLEL_MS && many < one * 0.9;
+    let pays = probed.is_ok() && one >= MIN_PARALLEL_MS && many < one * 0.8;
     tracing::info!(
         gaze = gaze.name(),
         one_thread_ms = one,

@@ -1,41 +1,40 @@
-//! The integer matrix product at the heart of [`super::QuantConv`]: `u8` activation rows times
-//! `i8` weights into `i32`, on Intel AMX tiles where the CPU has them, else a portable loop
-//! (same sums, exact in both).
+//! The integer matrix product at the heart of [`super::QuantConv`]: `i8` weights times `u8`
+//! activations into `i32`, one row per output channel and one column per pixel, on Intel AMX
+//! tiles where the CPU has them, else a portable loop (the same exact sums).
 //!
-//! The activation matrix is never built for a stride-1 convolution: row `q` of chunk `kc` (64
-//! bytes of the patch) starts at `rows.base[q * row_stride + koffs[kc]]`, which for a padded
-//! channels-last image is one input pixel's 64 channels of one tap.
+//! The activations are read in AMX's "VNNI" order, four patch bytes of a pixel together: patch
+//! byte `k` of pixel `q` lies at `base[koffs[k / 64] + (k % 64 / 4) · group_stride + 4q + k % 4]`.
+//! For a stride-1 convolution over an image stored as planes of four channels, that is the image
+//! itself (no patch matrix is built); the output comes out channel by channel, as NCHW wants.
 
-/// Bytes of the patch in one tile row, and rows (or columns) in one tile.
+/// Patch bytes in one chunk: one weight tile row, sixteen activation tile rows of four.
 pub const CHUNK: usize = 64;
 const TILE: usize = 16;
-/// Output rows and channels one AMX block covers (2 × 2 tiles).
+/// Output channels and pixels one AMX block covers (2 × 2 tiles).
 pub const BLOCK: usize = 2 * TILE;
+/// Patch bytes of one pixel side by side in a tile row.
+pub const GROUP: usize = 4;
 
-/// Where each activation row's patch lies.
-pub struct Rows<'a> {
+/// Where the activations lie (see the module's doc).
+pub struct Columns<'a> {
     pub base: &'a [u8],
-    pub row_stride: usize,
-    /// Offset of each 64-byte chunk of the patch from the row's start.
+    pub group_stride: usize,
     pub koffs: &'a [usize],
 }
 
-impl Rows<'_> {
-    /// Whether `rows` rows of every chunk lie inside `base`.
-    fn fits(&self, rows: usize) -> bool {
+impl Columns<'_> {
+    /// Whether `count` pixels of every chunk lie inside `base`.
+    fn fits(&self, count: usize) -> bool {
         let last = self.koffs.iter().max().copied().unwrap_or(0);
-        rows == 0 || (rows - 1) * self.row_stride + last + CHUNK <= self.base.len()
+        count == 0 || last + (CHUNK / GROUP - 1) * self.group_stride + count * GROUP <= self.base.len()
     }
 }
 
-/// Weights as the kernels read them: `w - 128` as `i8` (exact for `u8` weights), `k` padded to
-/// whole chunks with zeros, twice: in AMX tile order and one row per output channel.
+/// Weights as the kernels read them: `w - 128` as `i8` (exact for `u8` weights), one row of
+/// `chunks * 64` patch bytes per output channel, padded with zeros.
 pub struct PackedWeights {
     pub c_out: usize,
     pub chunks: usize,
-    /// Tile `(n / 16, kc)`: 16 rows (4 patch bytes each) × 16 channels × 4 bytes.
-    tiles: Vec<i8>,
-    /// `[c_out][chunks * 64]`.
     rows: Vec<i8>,
 }
 
@@ -50,21 +49,11 @@ impl PackedWeights {
                 rows[co * k_pad + k] = (i16::from(weight(co, k)) - 128) as i8;
             }
         }
-        let n_tiles = c_out.div_ceil(TILE);
-        let mut tiles = vec![0i8; n_tiles * chunks * TILE * CHUNK];
-        for co in 0..c_out {
-            for k in 0..k_pad {
-                let tile = (co / TILE) * chunks + k / CHUNK;
-                let (group, byte) = ((k % CHUNK) / 4, k % 4);
-                tiles[tile * TILE * CHUNK + group * CHUNK + (co % TILE) * 4 + byte] = rows[co * k_pad + k];
-            }
-        }
-        Self {
-            c_out,
-            chunks,
-            tiles,
-            rows,
-        }
+        Self { c_out, chunks, rows }
+    }
+
+    fn row_len(&self) -> usize {
+        self.chunks * CHUNK
     }
 }
 
@@ -86,13 +75,13 @@ impl Kernel {
     }
 }
 
-/// `out[q * c_out + co] = Σ_k a(q, k) · w(co, k)` for `q < rows_count` (a multiple of
-/// [`BLOCK`] for AMX, which also wants `c_out` a multiple of it).
+/// `out[co * count + q] = Σ_k w(co, k) · a(k, q)` for `q < count` (for AMX a multiple of
+/// [`BLOCK`], as `c_out` must be).
 pub fn multiply(
     kernel: Kernel,
-    a: &Rows,
+    a: &Columns,
     w: &PackedWeights,
-    rows_count: usize,
+    count: usize,
     out: &mut [i32],
 ) -> Result<(), String> {
     if a.koffs.len() != w.chunks {
@@ -102,53 +91,56 @@ pub fn multiply(
             w.chunks
         ));
     }
-    if !a.fits(rows_count) || out.len() < rows_count * w.c_out {
-        return Err(format!("{rows_count} rows do not fit the buffers"));
+    if !a.fits(count) || out.len() < count * w.c_out {
+        return Err(format!("{count} pixels do not fit the buffers"));
     }
     match kernel {
         Kernel::Amx => {
-            if !rows_count.is_multiple_of(BLOCK) || !w.c_out.is_multiple_of(BLOCK) || !amx::available() {
+            if !count.is_multiple_of(BLOCK) || !w.c_out.is_multiple_of(BLOCK) || !amx::available() {
                 return Err(format!(
-                    "AMX cannot take {rows_count} rows × {} channels here",
+                    "AMX cannot take {count} pixels × {} channels here",
                     w.c_out
                 ));
             }
             // Safety: AMX is available and permitted (checked above), every tile load lies
-            // inside `a.base` (`fits`) and `w.tiles`, every store inside `out`.
-            unsafe { amx::multiply(a, w, rows_count, out) };
+            // inside `a.base` (`fits`) and `w.rows`, every store inside `out`.
+            unsafe { amx::multiply(a, w, count, out) };
         }
-        Kernel::Portable => portable(a, w, rows_count, out),
+        Kernel::Portable => portable(a, w, count, out),
     }
     Ok(())
 }
 
-fn portable(a: &Rows, w: &PackedWeights, rows_count: usize, out: &mut [i32]) {
-    let k_pad = w.chunks * CHUNK;
-    for q in 0..rows_count {
-        let row = q * a.row_stride;
-        for co in 0..w.c_out {
-            let weights = &w.rows[co * k_pad..(co + 1) * k_pad];
-            let mut sum = 0i32;
-            for (kc, &off) in a.koffs.iter().enumerate() {
-                let acts = &a.base[row + off..row + off + CHUNK];
-                let ws = &weights[kc * CHUNK..(kc + 1) * CHUNK];
-                sum += acts
-                    .iter()
-                    .zip(ws)
-                    .map(|(&x, &w)| i32::from(x) * i32::from(w))
-                    .sum::<i32>();
+fn portable(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
+    let k_pad = w.row_len();
+    for (co, sums) in out.chunks_exact_mut(count).enumerate().take(w.c_out) {
+        sums.fill(0);
+        let weights = &w.rows[co * k_pad..(co + 1) * k_pad];
+        for (kc, &off) in a.koffs.iter().enumerate() {
+            for (g, ws) in weights[kc * CHUNK..(kc + 1) * CHUNK]
+                .chunks_exact(GROUP)
+                .enumerate()
+            {
+                let group = &a.base[off + g * a.group_stride..][..count * GROUP];
+                for (sum, xs) in sums.iter_mut().zip(group.chunks_exact(GROUP)) {
+                    let dot: i32 = xs
+                        .iter()
+                        .zip(ws)
+                        .map(|(&x, &w)| i32::from(x) * i32::from(w))
+                        .sum();
+                    *sum = sum.wrapping_add(dot);
+                }
             }
-            out[q * w.c_out + co] = sum;
         }
     }
 }
 
-/// Intel AMX (Sapphire Rapids and later): `tdpbusd` multiplies a 16 × 64 `u8` tile by a
-/// 64 × 16 `i8` tile into 16 × 16 `i32` in one instruction, ~10× the VNNI rate. Rust has no
+/// Intel AMX (Sapphire Rapids and later): `tdpbsud` multiplies a 16 × 64 `i8` tile by a
+/// 64 × 16 `u8` tile into 16 × 16 `i32` in one instruction, ~10× the VNNI rate. Rust has no
 /// stable AMX intrinsics, hence `asm!`; Linux hands out the tile state only on request.
 #[cfg(target_arch = "x86_64")]
 mod amx {
-    use super::{PackedWeights, Rows, BLOCK, CHUNK, TILE};
+    use super::{Columns, PackedWeights, BLOCK, CHUNK, GROUP, TILE};
     use std::arch::asm;
 
     pub use crate::infer::cpu::amx_int8 as available;
@@ -158,25 +150,24 @@ mod amx {
     struct TileConfig([u8; 64]);
 
     /// # Safety
-    /// AMX must be [`available`]; `rows_count` and `w.c_out` multiples of [`BLOCK`]; every row
-    /// of every chunk inside `a.base`; `out` at least `rows_count * w.c_out` long.
-    pub unsafe fn multiply(a: &Rows, w: &PackedWeights, rows_count: usize, out: &mut [i32]) {
+    /// AMX must be [`available`]; `count` and `w.c_out` multiples of [`BLOCK`]; every chunk's
+    /// pixels inside `a.base`; `out` at least `count * w.c_out` long.
+    pub unsafe fn multiply(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
         let mut config = TileConfig([0; 64]);
         config.0[0] = 1;
         for t in 0..8 {
             config.0[16 + 2 * t] = CHUNK as u8;
             config.0[48 + t] = TILE as u8;
         }
-        let tile_bytes = TILE * CHUNK;
-        let out_stride = w.c_out * 4;
+        let row_len = w.row_len();
+        let out_stride = count * 4;
         unsafe {
             asm!("ldtilecfg [{}]", in(reg) config.0.as_ptr(), options(nostack, readonly));
-            for q0 in (0..rows_count).step_by(BLOCK) {
-                let row0 = a.base.as_ptr().add(q0 * a.row_stride);
-                let row1 = row0.add(TILE * a.row_stride);
-                for n0 in (0..w.c_out).step_by(BLOCK) {
-                    let b0 = w.tiles.as_ptr().add((n0 / TILE) * w.chunks * tile_bytes);
-                    let b1 = b0.add(w.chunks * tile_bytes);
+            for n0 in (0..w.c_out).step_by(BLOCK) {
+                let w0 = w.rows.as_ptr().add(n0 * row_len);
+                let w1 = w0.add(TILE * row_len);
+                for q0 in (0..count).step_by(BLOCK) {
+                    let pixels = a.base.as_ptr().add(q0 * GROUP);
                     asm!(
                         "tilezero tmm0",
                         "tilezero tmm1",
@@ -185,25 +176,27 @@ mod amx {
                         options(nostack, nomem)
                     );
                     for (kc, &off) in a.koffs.iter().enumerate() {
+                        let x0 = pixels.add(off);
+                        // tdpbsud: signed weights (rows) × unsigned activations (VNNI columns).
                         asm!(
-                            "tileloadd tmm4, [{a0} + {s}*1]",
-                            "tileloadd tmm5, [{a1} + {s}*1]",
-                            "tileloadd tmm6, [{b0} + {bs}*1]",
-                            "tileloadd tmm7, [{b1} + {bs}*1]",
-                            "tdpbusd tmm0, tmm4, tmm6",
-                            "tdpbusd tmm1, tmm4, tmm7",
-                            "tdpbusd tmm2, tmm5, tmm6",
-                            "tdpbusd tmm3, tmm5, tmm7",
-                            a0 = in(reg) row0.add(off),
-                            a1 = in(reg) row1.add(off),
-                            b0 = in(reg) b0.add(kc * tile_bytes),
-                            b1 = in(reg) b1.add(kc * tile_bytes),
-                            s = in(reg) a.row_stride,
-                            bs = in(reg) CHUNK,
+                            "tileloadd tmm4, [{w0} + {ws}*1]",
+                            "tileloadd tmm5, [{w1} + {ws}*1]",
+                            "tileloadd tmm6, [{x0} + {xs}*1]",
+                            "tileloadd tmm7, [{x1} + {xs}*1]",
+                            "tdpbsud tmm0, tmm4, tmm6",
+                            "tdpbsud tmm1, tmm4, tmm7",
+                            "tdpbsud tmm2, tmm5, tmm6",
+                            "tdpbsud tmm3, tmm5, tmm7",
+                            w0 = in(reg) w0.add(kc * CHUNK),
+                            w1 = in(reg) w1.add(kc * CHUNK),
+                            x0 = in(reg) x0,
+                            x1 = in(reg) x0.add(TILE * GROUP),
+                            ws = in(reg) row_len,
+                            xs = in(reg) a.group_stride,
                             options(nostack, readonly),
                         );
                     }
-                    let o = out.as_mut_ptr().add(q0 * w.c_out + n0);
+                    let o = out.as_mut_ptr().add(n0 * count + q0);
                     asm!(
                         "tilestored [{o0} + {s}*1], tmm0",
                         "tilestored [{o1} + {s}*1], tmm1",
@@ -211,8 +204,8 @@ mod amx {
                         "tilestored [{o3} + {s}*1], tmm3",
                         o0 = in(reg) o,
                         o1 = in(reg) o.add(TILE),
-                        o2 = in(reg) o.add(TILE * w.c_out),
-                        o3 = in(reg) o.add(TILE * w.c_out + TILE),
+                        o2 = in(reg) o.add(TILE * count),
+                        o3 = in(reg) o.add(TILE * count + TILE),
                         s = in(reg) out_stride,
                         options(nostack),
                     );
@@ -225,10 +218,10 @@ mod amx {
 
 #[cfg(not(target_arch = "x86_64"))]
 mod amx {
-    use super::{PackedWeights, Rows};
+    use super::{Columns, PackedWeights};
     pub use crate::infer::cpu::amx_int8 as available;
 
-    pub unsafe fn multiply(_: &Rows, _: &PackedWeights, _: usize, _: &mut [i32]) {
+    pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: usize, _: &mut [i32]) {
         unreachable!("AMX is x86-64 only and never reported available here")
     }
 }
@@ -237,14 +230,14 @@ mod amx {
 mod tests {
     use super::*;
 
-    /// Random rows and weights: every kernel gives the plain sums, on a stride that is not the
-    /// patch length and chunk offsets out of order.
+    /// Random activations and weights: every kernel gives the plain sums, on a group stride
+    /// that is not the pixel count and chunk offsets out of order.
     #[test]
     fn kernels_give_the_plain_sums() {
         let mut rng = crate::rng::SplitMix64::new(3);
-        let (rows_count, c_out, chunks, stride) = (64, 64, 3, 200);
-        let koffs = [128usize, 0, 64];
-        let base: Vec<u8> = (0..rows_count * stride + 200)
+        let (count, c_out, chunks, group_stride) = (64, 64, 3, 300);
+        let koffs = [2 * 16 * group_stride, 0, 16 * group_stride + 8];
+        let base: Vec<u8> = (0..3 * 16 * group_stride + 64)
             .map(|_| rng.below(256) as u8)
             .collect();
         let raw: Vec<u8> = (0..c_out * chunks * CHUNK)
@@ -252,19 +245,19 @@ mod tests {
             .collect();
         let k_len = chunks * CHUNK - 5;
         let w = PackedWeights::new(c_out, k_len, |co, k| raw[co * chunks * CHUNK + k]);
-        let a = Rows {
+        let a = Columns {
             base: &base,
-            row_stride: stride,
+            group_stride,
             koffs: &koffs,
         };
-        let expected: Vec<i32> = (0..rows_count * c_out)
+        let at = |k: usize, q: usize| {
+            base[koffs[k / CHUNK] + (k % CHUNK / GROUP) * group_stride + q * GROUP + k % GROUP]
+        };
+        let expected: Vec<i32> = (0..c_out * count)
             .map(|i| {
-                let (q, co) = (i / c_out, i % c_out);
+                let (co, q) = (i / count, i % count);
                 (0..k_len)
-                    .map(|k| {
-                        let x = base[q * stride + koffs[k / CHUNK] + k % CHUNK];
-                        i32::from(x) * (i32::from(raw[co * chunks * CHUNK + k]) - 128)
-                    })
+                    .map(|k| i32::from(at(k, q)) * (i32::from(raw[co * chunks * CHUNK + k]) - 128))
                     .sum()
             })
             .collect();
@@ -273,27 +266,28 @@ mod tests {
             kernels.push(Kernel::Amx);
         }
         for kernel in kernels {
-            let mut out = vec![0; rows_count * c_out];
-            multiply(kernel, &a, &w, rows_count, &mut out).unwrap();
+            let mut out = vec![0; count * c_out];
+            multiply(kernel, &a, &w, count, &mut out).unwrap();
             assert_eq!(out, expected, "{kernel:?}");
         }
     }
 
     #[test]
-    fn rows_past_the_buffer_are_refused() {
+    fn pixels_past_the_buffer_are_refused() {
         let base = vec![0u8; 1000];
         let w = PackedWeights::new(32, 64, |_, _| 0);
-        let a = Rows {
+        let a = Columns {
             base: &base,
-            row_stride: 64,
+            group_stride: 60,
             koffs: &[0],
         };
         let mut out = vec![0; 32 * 32];
-        assert!(multiply(Kernel::Portable, &a, &w, 16, &mut out).is_err());
-        assert!(multiply(Kernel::Portable, &a, &w, 15, &mut out).is_ok());
-        let a = Rows {
+        // The last group row starts at 15 · 60 = 900: 25 pixels of 4 bytes fit, 26 do not.
+        assert!(multiply(Kernel::Portable, &a, &w, 26, &mut out).is_err());
+        assert!(multiply(Kernel::Portable, &a, &w, 25, &mut out).is_ok());
+        let a = Columns {
             base: &base,
-            row_stride: 64,
+            group_stride: 60,
             koffs: &[0, 64],
         };
         assert!(

@@ -10,7 +10,7 @@ mod gemm;
 
 pub(in crate::infer) use fuse::{fuse_dynamic_int8, register};
 
-use gemm::{Kernel, PackedWeights, Rows, BLOCK, CHUNK};
+use gemm::{Columns, Kernel, PackedWeights, BLOCK, CHUNK, GROUP};
 use std::sync::Mutex;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
@@ -71,27 +71,36 @@ pub(super) struct QuantConv {
     scratch: Arc<Mutex<Scratch>>,
 }
 
-/// Where the product's rows come from, fixed by the geometry.
+/// Where the product's columns (pixels) come from, fixed by the geometry.
 #[derive(Debug, Clone)]
 struct Layout {
-    /// Rows: one per padded column (`direct`) or per output pixel (gathered patches).
+    /// Columns per output row: the padded width (`direct`: the columns past the output's width
+    /// are computed and dropped) or the output's width (gathered patches).
     columns: usize,
-    rows: usize,
-    rows_padded: usize,
-    /// Each chunk's offset in a row.
+    count: usize,
+    count_padded: usize,
+    /// Bytes between two groups of four patch bytes of one pixel.
+    group_stride: usize,
+    /// Each chunk's offset.
     koffs: Vec<usize>,
-    /// Each tap's pixel offset in the padded image from the row's first pixel.
+    /// Each tap's pixel offset in the padded image from the output pixel's first input pixel.
     taps: Vec<usize>,
+    /// Each output pixel's column and its first input pixel in the padded image.
+    pixels: Vec<(usize, usize)>,
 }
 
 #[derive(Default)]
 struct Scratch {
-    row_buffer: Vec<u8>,
+    row_buffers: Vec<u8>,
+    /// The quantised input, padded at the zero point: direct, planes of four channels
+    /// (`[c / 4][pixel][4]`, each plane with slack for the last block); gathered, NCHW.
     image: Vec<u8>,
+    /// Gathered patches, `[k / 4][pixel][4]`.
     patches: Vec<u8>,
+    /// `[c_out][count_padded]`.
     sums: Vec<i32>,
     pixel_sums: Vec<i32>,
-    row_terms: Vec<i32>,
+    column_terms: Vec<i32>,
 }
 
 impl std::fmt::Debug for QuantConv {
@@ -143,32 +152,46 @@ impl QuantConv {
             .collect();
         let packed = PackedWeights::new(c_out, k_len, raw);
         let taps: Vec<usize> = (0..kh * kw).map(|t| (t / kw) * wp + t % kw).collect();
-        let (columns, koffs) = if geometry.direct() {
+        let direct = geometry.direct();
+        let columns = if direct { wp } else { ow };
+        let count = oh * columns;
+        let count_padded = count.div_ceil(BLOCK) * BLOCK;
+        // A direct plane's last block reads up to `BLOCK + kw` pixels past the padded image.
+        let plane = hp * wp + BLOCK + kw;
+        let (group_stride, koffs) = if direct {
+            let per_tap = c / CHUNK;
+            let koffs = (0..packed.chunks)
+                .map(|kc| ((kc % per_tap) * (CHUNK / GROUP) * plane + taps[kc / per_tap]) * GROUP)
+                .collect();
+            (plane * GROUP, koffs)
+        } else {
+            let group_stride = count_padded * GROUP;
             (
-                wp,
+                group_stride,
                 (0..packed.chunks)
-                    .map(|kc| taps[kc * CHUNK / c] * c + kc * CHUNK % c)
+                    .map(|kc| kc * (CHUNK / GROUP) * group_stride)
                     .collect(),
             )
-        } else {
-            (ow, (0..packed.chunks).map(|kc| kc * CHUNK).collect())
         };
-        let rows = oh * columns;
-        let rows_padded = rows.div_ceil(BLOCK) * BLOCK;
-        let k_pad = packed.chunks * CHUNK;
-        // The direct rows of the last block read past the image: slack, at the zero point too.
-        let slack = (BLOCK + kh * wp + kw) * c;
+        let [sy, sx] = geometry.strides;
+        let pixels = (0..oh)
+            .flat_map(|oy| (0..ow).map(move |ox| (oy * columns + ox, oy * sy * wp + ox * sx)))
+            .collect();
         let scratch = Scratch {
-            row_buffer: vec![0; geometry.w],
-            image: vec![0; hp * wp * c + slack],
-            patches: if geometry.direct() {
+            row_buffers: vec![0; GROUP * geometry.w],
+            image: if direct {
+                vec![0; c * plane]
+            } else {
+                vec![0; c * hp * wp]
+            },
+            patches: if direct {
                 Vec::new()
             } else {
-                vec![0; rows_padded * k_pad]
+                vec![0; packed.chunks * CHUNK * count_padded]
             },
-            sums: vec![0; rows_padded * c_out],
+            sums: vec![0; count_padded * c_out],
             pixel_sums: vec![0; hp * wp],
-            row_terms: vec![0; rows],
+            column_terms: vec![0; count],
         };
         let kernel = if kernel == Kernel::Amx && !c_out.is_multiple_of(BLOCK) {
             Kernel::Portable
@@ -179,10 +202,12 @@ impl QuantConv {
             out: [oh, ow],
             layout: Layout {
                 columns,
-                rows,
-                rows_padded,
+                count,
+                count_padded,
+                group_stride,
                 koffs,
                 taps,
+                pixels,
             },
             weights: Arc::new(packed),
             weight_sums: Arc::new(weight_sums),
@@ -222,59 +247,73 @@ impl QuantConv {
             .lock()
             .map_err(|_| format_err!("QuantConv scratch poisoned"))?;
         let Scratch {
-            row_buffer,
+            row_buffers,
             image,
             patches,
             sums,
             pixel_sums,
-            row_terms,
+            column_terms,
         } = &mut *scratch;
         let (scale, zero) = quantisation(input);
-        fill_padded(g, input, scale, zero, row_buffer, image);
-        let [_, wp] = g.padded();
-        let [sy, sx] = g.strides;
         let c = g.c_in;
-        let first_pixel = |q: usize| (q / l.columns) * sy * wp + (q % l.columns) * sx;
-        let rows = if g.direct() {
-            Rows {
+        // The activations, and Σ raw input over each input pixel's channels (for the zero points).
+        pixel_sums.fill(0);
+        let add_plane = |sums: &mut [i32], values: &[u8], step: usize| {
+            for (sum, pixel) in sums.iter_mut().zip(values.chunks_exact(step)) {
+                *sum = sum.wrapping_add(pixel.iter().fold(0i32, |s, &v| s.wrapping_add(i32::from(v))));
+            }
+        };
+        let columns = if g.direct() {
+            fill_planes(g, input, scale, zero, row_buffers, image);
+            let plane = image.len() / (c / GROUP);
+            for group in image.chunks_exact(plane) {
+                add_plane(pixel_sums, group, GROUP);
+            }
+            Columns {
                 base: image,
-                row_stride: c,
+                group_stride: l.group_stride,
                 koffs: &l.koffs,
             }
         } else {
-            let k_pad = self.weights.chunks * CHUNK;
-            for (q, patch) in patches.chunks_exact_mut(k_pad).take(l.rows).enumerate() {
-                let first = first_pixel(q);
-                for (t, &tap) in l.taps.iter().enumerate() {
-                    let pixel = first + tap;
-                    patch[t * c..(t + 1) * c].copy_from_slice(&image[pixel * c..(pixel + 1) * c]);
+            fill_nchw(g, input, scale, zero, image);
+            let plane = pixel_sums.len();
+            for source in image.chunks_exact(plane) {
+                add_plane(pixel_sums, source, 1);
+            }
+            for (t, &tap) in l.taps.iter().enumerate() {
+                for (ch, source) in image.chunks_exact(plane).enumerate() {
+                    let k = t * c + ch;
+                    let group = &mut patches[(k / GROUP) * l.group_stride..][..l.count * GROUP];
+                    for (x, &(_, first)) in group.chunks_exact_mut(GROUP).zip(&l.pixels) {
+                        x[k % GROUP] = source[first + tap];
+                    }
                 }
             }
-            Rows {
+            Columns {
                 base: patches,
-                row_stride: k_pad,
+                group_stride: l.group_stride,
                 koffs: &l.koffs,
             }
         };
+        for &(q, first) in &l.pixels {
+            column_terms[q] = l
+                .taps
+                .iter()
+                .fold(0i32, |s, &t| s.wrapping_add(pixel_sums[first + t]));
+        }
         // One thread: two halves side by side on tract's pool ran 13.3 → 18.0 ms here (the
         // two vCPUs may share one core's AMX unit; docs/PERFORMANCE.md).
-        gemm::multiply(self.kernel, &rows, &self.weights, l.rows_padded, sums)
+        gemm::multiply(self.kernel, &columns, &self.weights, l.count_padded, sums)
             .map_err(|e| format_err!("QuantConv: {e}"))?;
-        // The zero points' terms: Σ(x − xz)(w − wz) = Σx(w − 128) + (128 − wz)Σx − xz Σw + k xz wz.
-        for (sum, pixel) in pixel_sums.iter_mut().zip(image.chunks_exact(c)) {
-            *sum = pixel.iter().fold(0i32, |s, &v| s.wrapping_add(i32::from(v)));
-        }
+        // Σ(x − xz)(w − wz) = Σx(w − 128) + (128 − wz)Σx − xz Σw + k xz wz.
         let (xz, wz) = (i32::from(zero), self.weight_zero);
-        let k_term = g.patch_len() as i32 * xz * wz;
-        let [oh, ow] = self.out;
-        for q in (0..oh).flat_map(|oy| (0..ow).map(move |ox| oy * l.columns + ox)) {
-            let first = first_pixel(q);
-            let patch_sum: i32 = l.taps.iter().map(|&t| pixel_sums[first + t]).sum();
-            row_terms[q] = (128 - wz) * patch_sum + k_term;
+        let k_term = (g.patch_len() as i32).wrapping_mul(xz).wrapping_mul(wz);
+        for &(q, _) in &l.pixels {
+            column_terms[q] = column_terms[q].wrapping_mul(128 - wz).wrapping_add(k_term);
         }
         let scaling = Scaling {
             sums,
-            row_terms,
+            column_terms,
             out_scale: scale * self.weight_scale,
             xz,
         };
@@ -282,46 +321,25 @@ impl QuantConv {
         Ok(())
     }
 
-    /// The sums with the zero points' terms, scaled and biased, into `output`. Tiles of 16 pixels × 16 channels: the sums are read a
-    /// pixel's channels at a time (contiguous, vectorised), then written a channel's pixels at a
-    /// time (NCHW).
+    /// The sums with the zero points' terms, scaled and biased, into `output`: a channel's
+    /// row of sums to its output row, contiguous both (vectorised).
     #[inline(always)]
     fn scale_out(&self, s: &Scaling, output: &mut [f32]) {
-        const T: usize = 16;
         let [oh, ow] = self.out;
-        let plane = oh * ow;
-        let c_out = self.weights.c_out;
-        let columns = self.layout.columns;
-        for co0 in (0..c_out).step_by(T) {
-            let n = T.min(c_out - co0);
-            let channel_terms: [i32; T] = std::array::from_fn(|j| {
-                if j < n {
-                    s.xz.wrapping_mul(self.weight_sums[co0 + j])
-                } else {
-                    0
-                }
-            });
-            let biases: [f32; T] = std::array::from_fn(|j| if j < n { self.bias[co0 + j] } else { 0.0 });
-            for oy in 0..oh {
-                for ox0 in (0..ow).step_by(T) {
-                    let m = T.min(ow - ox0);
-                    let mut tile = [[0f32; T]; T];
-                    for (i, scaled) in tile.iter_mut().enumerate().take(m) {
-                        let q = oy * columns + ox0 + i;
-                        let mut row = [0i32; T];
-                        row[..n].copy_from_slice(&s.sums[q * c_out + co0..q * c_out + co0 + n]);
-                        let row_term = s.row_terms[q];
-                        for j in 0..T {
-                            let acc = row[j].wrapping_add(row_term).wrapping_sub(channel_terms[j]);
-                            scaled[j] = acc as f32 * s.out_scale + biases[j];
-                        }
-                    }
-                    for j in 0..n {
-                        let start = (co0 + j) * plane + oy * ow + ox0;
-                        for (out, scaled) in output[start..start + m].iter_mut().zip(&tile) {
-                            *out = scaled[j];
-                        }
-                    }
+        let l = &self.layout;
+        for (co, plane) in output
+            .chunks_exact_mut(oh * ow)
+            .enumerate()
+            .take(self.weights.c_out)
+        {
+            let (channel_term, bias) = (s.xz.wrapping_mul(self.weight_sums[co]), self.bias[co]);
+            let sums = &s.sums[co * l.count_padded..][..l.count];
+            for (oy, out_row) in plane.chunks_exact_mut(ow).enumerate() {
+                let q0 = oy * l.columns;
+                let row = sums[q0..q0 + ow].iter().zip(&s.column_terms[q0..q0 + ow]);
+                for (out, (&sum, &term)) in out_row.iter_mut().zip(row) {
+                    let acc = sum.wrapping_add(term).wrapping_sub(channel_term);
+                    *out = acc as f32 * s.out_scale + bias;
                 }
             }
         }
@@ -331,7 +349,8 @@ impl QuantConv {
 /// What [`QuantConv::scale_out`] reads.
 struct Scaling<'a> {
     sums: &'a [i32],
-    row_terms: &'a [i32],
+    /// Per pixel: the terms of the zero points that do not depend on the output channel.
+    column_terms: &'a [i32],
     out_scale: f32,
     xz: i32,
 }
@@ -392,25 +411,43 @@ fn quantise(x: f32, scale: f32, zero: u8) -> u8 {
     unsafe { v.to_int_unchecked::<u8>() }
 }
 
-/// `input` (NCHW `f32`) quantised into the padded channels-last `image`; pads and slack at
-/// the zero point. Each input row is quantised whole into `row_buffer` (it vectorises), then
-/// spread over the pixels.
+/// `input` (NCHW `f32`) quantised into planes of four channels (`[c / 4][pixel][4]`, padded;
+/// pads and slack at the zero point). Four channel rows are quantised whole (vectorised), then
+/// interleaved.
 #[inline(always)]
-fn fill_padded(g: &Geometry, input: &[f32], scale: f32, zero: u8, row_buffer: &mut [u8], image: &mut [u8]) {
+fn fill_planes(g: &Geometry, input: &[f32], scale: f32, zero: u8, row_buffers: &mut [u8], image: &mut [u8]) {
     let [_, wp] = g.padded();
-    let c = g.c_in;
     image.fill(zero);
-    let plane = g.h * g.w;
-    let row_buffer = &mut row_buffer[..g.w];
-    for y in 0..g.h {
-        let row = &mut image[((y + g.pads[0]) * wp + g.pads[1]) * c..][..g.w * c];
-        for ch in 0..c {
-            let values = &input[ch * plane + y * g.w..][..g.w];
-            for (q, &x) in row_buffer.iter_mut().zip(values) {
-                *q = quantise(x, scale, zero);
+    let plane = image.len() / (g.c_in / GROUP);
+    let in_plane = g.h * g.w;
+    for (group, planes) in image.chunks_exact_mut(plane).enumerate() {
+        for y in 0..g.h {
+            for (b, buffer) in row_buffers.chunks_exact_mut(g.w).enumerate() {
+                let values = &input[(group * GROUP + b) * in_plane + y * g.w..][..g.w];
+                for (q, &x) in buffer.iter_mut().zip(values) {
+                    *q = quantise(x, scale, zero);
+                }
             }
-            for (pixel, &q) in row.chunks_exact_mut(c).zip(row_buffer.iter()) {
-                pixel[ch] = q;
+            let row = &mut planes[((y + g.pads[0]) * wp + g.pads[1]) * GROUP..][..g.w * GROUP];
+            for (x, pixel) in row.chunks_exact_mut(GROUP).enumerate() {
+                for (b, v) in pixel.iter_mut().enumerate() {
+                    *v = row_buffers[b * g.w + x];
+                }
+            }
+        }
+    }
+}
+
+/// `input` quantised into a padded NCHW `image`, pads at the zero point.
+#[inline(always)]
+fn fill_nchw(g: &Geometry, input: &[f32], scale: f32, zero: u8, image: &mut [u8]) {
+    let [hp, wp] = g.padded();
+    image.fill(zero);
+    for (values, plane) in input.chunks_exact(g.h * g.w).zip(image.chunks_exact_mut(hp * wp)) {
+        for (y, row) in values.chunks_exact(g.w).enumerate() {
+            let dst = &mut plane[(y + g.pads[0]) * wp + g.pads[1]..][..g.w];
+            for (q, &x) in dst.iter_mut().zip(row) {
+                *q = quantise(x, scale, zero);
             }
         }
     }
