@@ -1,6 +1,6 @@
-//! The integer matrix product at the heart of [`super::QuantConv`]: `i8` weights times `u8`
-//! activations into `i32`, one row per output channel and one column per pixel, on Intel AMX
-//! tiles where the CPU has them, else a portable loop (the same exact sums).
+//! The integer matrix product at the heart of the fused convolution (`QuantConv`): `i8`
+//! weights times `u8` activations into `i32`, one row per output channel and one column per
+//! pixel, on Intel AMX tiles where the CPU has them, else a portable loop (the same exact sums).
 //!
 //! The activations are read in AMX's "VNNI" order, four patch bytes of a pixel together: patch
 //! byte `k` of pixel `q` lies at `base[koffs[k / 64] + (k % 64 / 4) · group_stride + 4q + k % 4]`.
@@ -140,7 +140,7 @@ fn portable(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
 /// stable AMX intrinsics, hence `asm!`; Linux hands out the tile state only on request.
 #[cfg(target_arch = "x86_64")]
 mod amx {
-    use super::{Columns, PackedWeights, BLOCK, CHUNK, GROUP, TILE};
+    use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights, BLOCK, CHUNK, GROUP, TILE};
     use std::arch::asm;
 
     pub use crate::infer::cpu::amx_int8 as available;
@@ -218,8 +218,8 @@ mod amx {
 
 #[cfg(not(target_arch = "x86_64"))]
 mod amx {
-    use super::{Columns, PackedWeights};
     pub use crate::infer::cpu::amx_int8 as available;
+    use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights};
 
     pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: usize, _: &mut [i32]) {
         unreachable!("AMX is x86-64 only and never reported available here")
