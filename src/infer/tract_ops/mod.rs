@@ -1,8 +1,9 @@
-//! Faster ops of ours for the tract ops and op chains that cost our networks most,
-//! swapped in at load after tract's declutter pass (`bench profile` shows where tract's time
-//! goes; docs/PERFORMANCE.md). Each computes the same values as what it replaces, so the ONNX
-//! files, their specs and the parity fixtures stay those of the conversion; rten gets the
-//! graph as it is.
+//! Faster ops of ours for the tract ops and op chains that cost our networks most (`bench
+//! profile` shows where tract's time goes; docs/PERFORMANCE.md). Two ways in: swapped in after
+//! tract's declutter pass ([`swap_ours`]: pools, PReLU), or written into the ONNX graph before
+//! tract parses it as a node only our [`register`] makes loadable ([`fuse_dynamic_int8`]). Each
+//! computes the values of what it replaces, so the ONNX files, their specs and the parity
+//! fixtures stay those of the conversion; rten gets the graph as it is.
 
 mod max_pool;
 mod prelu;
