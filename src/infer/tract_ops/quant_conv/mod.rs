@@ -47,8 +47,9 @@ impl Geometry {
         self.kernel[0] * self.kernel[1] * self.c_in
     }
 
-    /// Stride 1 over whole chunks of channels: rows read straight from the padded image, one per
-    /// padded column (those past the output's width are computed and dropped).
+    /// Stride 1 over whole chunks of channels: the activations read straight from the padded
+    /// image's four-channel planes, a column per padded column (those past the output's width
+    /// are computed and dropped).
     fn direct(&self) -> bool {
         self.strides == [1, 1] && self.c_in.is_multiple_of(CHUNK)
     }
