@@ -373,3 +373,122 @@ impl Expansion for FusedConv {
         model.wire_node(prefix, op, &[inputs[0]])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn node(op: &str, inputs: &[&str], outputs: &[&str], attribute: Vec<AttributeProto>) -> NodeProto {
+        NodeProto {
+            op_type: op.into(),
+            name: format!("{op}:{}", outputs[0]),
+            input: inputs.iter().map(|s| s.to_string()).collect(),
+            output: outputs.iter().map(|s| s.to_string()).collect(),
+            attribute,
+            ..NodeProto::default()
+        }
+    }
+
+    fn initializer(name: &str, data_type: i32, raw_data: Vec<u8>) -> TensorProto {
+        TensorProto {
+            name: name.into(),
+            data_type,
+            raw_data,
+            ..TensorProto::default()
+        }
+    }
+
+    /// One chain as the quantiser writes it, with `extra` appended (e.g. another reader).
+    fn graph(extra: Vec<NodeProto>) -> GraphProto {
+        let pads: Vec<u8> = [0i64, 0, 1, 1, 0, 0, 1, 1]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let mut nodes = vec![
+            node("DynamicQuantizeLinear", &["x"], &["xq", "xs", "xz"], vec![]),
+            node("Mul", &["xs", "ws"], &["s"], vec![]),
+            node("Pad", &["xq", "pads", "xz"], &["xp"], vec![]),
+            node(
+                "ConvInteger",
+                &["xp", "w", "xz", "wz"],
+                &["acc"],
+                vec![ints_attr("kernel_shape", &[3, 3])],
+            ),
+            node(
+                "Cast",
+                &["acc"],
+                &["accf"],
+                vec![AttributeProto {
+                    name: "to".into(),
+                    i: 1,
+                    ..AttributeProto::default()
+                }],
+            ),
+            node("Mul", &["accf", "s"], &["y0"], vec![]),
+            node("Reshape", &["b", "bshape"], &["br"], vec![]),
+            node("Add", &["y0", "br"], &["y"], vec![]),
+            node("Relu", &["y"], &["out"], vec![]),
+        ];
+        nodes.extend(extra);
+        GraphProto {
+            node: nodes,
+            initializer: vec![
+                initializer("pads", 7, pads),
+                initializer("w", 2, vec![0; 9]),
+                initializer("wz", 2, vec![128]),
+                initializer("ws", 1, vec![0; 4]),
+                initializer("b", 1, vec![0; 4]),
+                initializer("bshape", 7, vec![0; 8]),
+            ],
+            ..GraphProto::default()
+        }
+    }
+
+    #[test]
+    fn a_chain_becomes_one_node_reading_the_float_input() {
+        let mut g = graph(vec![]);
+        assert_eq!(fuse_dynamic_int8(&mut g), 1);
+        let ops: Vec<&str> = g.node.iter().map(|n| n.op_type.as_str()).collect();
+        assert_eq!(ops, [FUSED, "Relu"], "the quantiser's nodes are gone");
+        let fused = &g.node[0];
+        assert_eq!(fused.input, ["x", "w", "ws", "wz", "b"]);
+        assert_eq!(fused.output, ["y"]);
+        let pads = fused.attribute.iter().find(|a| a.name == "pads").unwrap();
+        assert_eq!(pads.ints, [1, 1, 1, 1]);
+    }
+
+    /// A part read by anything else, a grouped convolution or padding of the channels stays
+    /// as it is (tract then refuses the graph, as before).
+    #[test]
+    fn chains_that_are_not_the_pattern_are_left_alone() {
+        let mut read_elsewhere = graph(vec![node("Relu", &["accf"], &["other"], vec![])]);
+        assert_eq!(fuse_dynamic_int8(&mut read_elsewhere), 0);
+        let mut grouped = graph(vec![]);
+        grouped.node[3].attribute.push(AttributeProto {
+            name: "group".into(),
+            i: 2,
+            ..AttributeProto::default()
+        });
+        assert_eq!(fuse_dynamic_int8(&mut grouped), 0);
+        let mut channels_padded = graph(vec![]);
+        channels_padded.initializer[0] = initializer(
+            "pads",
+            7,
+            [0i64, 1, 1, 1, 0, 0, 1, 1]
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect(),
+        );
+        assert_eq!(fuse_dynamic_int8(&mut channels_padded), 0);
+        assert_eq!(channels_padded.node.len(), 9);
+    }
+
+    /// A quantised input read by two convolutions (a block's first conv and its downsample)
+    /// keeps its `DynamicQuantizeLinear` until both are fused.
+    #[test]
+    fn a_shared_quantisation_stays_while_anything_reads_it() {
+        let mut g = graph(vec![node("Identity", &["xq"], &["kept"], vec![])]);
+        assert_eq!(fuse_dynamic_int8(&mut g), 1);
+        assert!(g.node.iter().any(|n| n.op_type == "DynamicQuantizeLinear"));
+    }
+}
