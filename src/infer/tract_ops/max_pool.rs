@@ -130,17 +130,10 @@ impl EvalOp for MaxPool2x2 {
             rank >= 2 && shape[rank - 2..].iter().all(|&side| side % 2 == 0),
             "MaxPool2x2 on {shape:?}"
         );
-        let mut pooled_shape = shape.to_vec();
-        pooled_shape[rank - 2] /= 2;
-        pooled_shape[rank - 1] /= 2;
-        let mut output = Tensor::zero::<f32>(&pooled_shape)?;
-        let plain = input.try_as_plain_ram()?;
-        pool_rows(
-            plain.as_slice::<f32>()?,
-            output.try_as_plain_ram_mut()?.as_slice_mut::<f32>()?,
-            shape[rank - 1],
-        );
-        Ok(tvec!(output.into_tvalue()))
+        let (height, width) = (shape[rank - 2], shape[rank - 1]);
+        pooled(&input, [height / 2, width / 2], |plain, out| {
+            pool_rows(plain, out, width)
+        })
     }
 }
 
@@ -156,6 +149,25 @@ impl TypedOp for MaxPool2x2 {
     }
 
     as_op!();
+}
+
+/// The f32 `input` pooled by `pool` (input values, output values) into a tensor whose last
+/// two sides are `sides`.
+fn pooled(
+    input: &TValue,
+    sides: [usize; 2],
+    pool: impl FnOnce(&[f32], &mut [f32]),
+) -> TractResult<TVec<TValue>> {
+    let mut shape = input.shape().to_vec();
+    let rank = shape.len();
+    shape[rank - 2..].copy_from_slice(&sides);
+    let mut output = Tensor::zero::<f32>(&shape)?;
+    let plain = input.try_as_plain_ram()?;
+    pool(
+        plain.as_slice::<f32>()?,
+        output.try_as_plain_ram_mut()?.as_slice_mut::<f32>()?,
+    );
+    Ok(tvec!(output.into_tvalue()))
 }
 
 /// `pooled[r][x]` = the largest of `input[2r][2x]`, `input[2r][2x+1]`, `input[2r+1][2x]` and
@@ -255,21 +267,14 @@ impl EvalOp for MaxPoolRows {
             "MaxPoolRows on {shape:?}, built for {:?}",
             self.input
         );
-        let mut pooled_shape = shape.to_vec();
-        pooled_shape[rank - 2..].copy_from_slice(&self.output);
-        let mut output = Tensor::zero::<f32>(&pooled_shape)?;
-        let plain = input.try_as_plain_ram()?;
-        let mut out = output.try_as_plain_ram_mut()?;
         let mut folded = vec![0f32; self.folded_len()];
         let [out_h, out_w] = self.output;
-        for (plane, pooled) in plain
-            .as_slice::<f32>()?
-            .chunks_exact(self.input[0] * self.input[1])
-            .zip(out.as_slice_mut::<f32>()?.chunks_exact_mut(out_h * out_w))
-        {
-            self.pool_plane(plane, pooled, &mut folded);
-        }
-        Ok(tvec!(output.into_tvalue()))
+        pooled(&input, self.output, |plain, out| {
+            let planes = plain.chunks_exact(self.input[0] * self.input[1]);
+            for (plane, pooled) in planes.zip(out.chunks_exact_mut(out_h * out_w)) {
+                self.pool_plane(plane, pooled, &mut folded);
+            }
+        })
     }
 }
 
