@@ -1,6 +1,7 @@
 //! 8-bit RGB images in preallocated buffers: what frame sources fill and what crops sample from.
 //! Pixel centres sit at integer coordinates, as in the camera models.
 
+pub mod bilinear;
 pub mod font;
 
 use thiserror::Error;
@@ -110,8 +111,6 @@ impl RgbImage {
         self.data[i..i + 3].copy_from_slice(&rgb);
     }
 
-    /// Bilinear sample at a sub-pixel position; `None` outside the image (a crop that leaves the
-    /// frame is filled by the caller, e.g. with black as the models were trained on).
     /// Whether [`Self::sample_inside`] may sample at (x, y): its four neighbours are all in the
     /// image (the last row and column excluded).
     pub fn holds_quad(&self, x: f64, y: f64) -> bool {
@@ -136,30 +135,11 @@ impl RgbImage {
         out
     }
 
+    /// Bilinear sample at a sub-pixel position; `None` outside the image (a crop that leaves the
+    /// frame is filled by the caller, e.g. with black as the models were trained on).
     #[inline]
     pub fn sample_bilinear(&self, x: f64, y: f64) -> Option<[f32; 3]> {
-        if !(x >= 0.0 && y >= 0.0 && x <= (self.width - 1) as f64 && y <= (self.height - 1) as f64) {
-            return None;
-        }
-        // Truncation is the floor here (both are ≥ 0) without a libm call: this runs for every
-        // tensor pixel of every crop.
-        let (x0, y0) = (x as usize, y as usize);
-        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let (width, height) = (self.width as usize, self.height as usize);
-        let dx = if x0 + 1 < width { 3 } else { 0 };
-        let dy = if y0 + 1 < height { width * 3 } else { 0 };
-        let i = (y0 * width + x0) * 3;
-        // One bounds check for the four neighbours.
-        let quad = &self.data[i..i + dy + dx + 3];
-        let mut out = [0.0f32; 3];
-        for (k, v) in out.iter_mut().enumerate() {
-            let (a, b) = (quad[k] as f32, quad[dx + k] as f32);
-            let (c, d) = (quad[dy + k] as f32, quad[dy + dx + k] as f32);
-            let top = a * (1.0 - fx) + b * fx;
-            let bottom = c * (1.0 - fx) + d * fx;
-            *v = top * (1.0 - fy) + bottom * fy;
-        }
-        Some(out)
+        self.tap(x, y).map(|tap| self.sample_tap(&tap))
     }
 }
 

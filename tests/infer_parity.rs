@@ -202,6 +202,9 @@ fn the_dynamic_int8_network_runs_every_convolution_fused_on_tract() {
         ops.iter().all(|o| !o.contains("Quantize") && !o.contains("Cast")),
         "{ops:?}"
     );
+    // Its one f32 convolution, the first, on AMX-BF16 tiles where the CPU has them.
+    let stem = ops.iter().filter(|o| o.as_str() == "Bf16Conv").count();
+    assert_eq!(stem, usize::from(nico_gaze::infer::cpu::amx_bf16()), "{ops:?}");
 }
 
 /// rten 0.27 has no QLinearConv: the int8 ETH-XGaze graph is refused at load, naming rten, the

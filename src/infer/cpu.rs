@@ -1,29 +1,49 @@
 //! What this CPU offers the engines, asked once per process.
 
-/// The CPU has Intel AMX (AMX-TILE and AMX-INT8: Sapphire Rapids and later) and Linux granted
-/// this process the tile state, which it hands out only on request. The first call asks.
-#[cfg(target_arch = "x86_64")]
+/// The CPU has Intel AMX with int8 products (AMX-TILE and AMX-INT8: Sapphire Rapids and later)
+/// and Linux granted this process the tile state, which it hands out only on request.
 pub fn amx_int8() -> bool {
+    amx().int8
+}
+
+/// The CPU has AMX with bf16 products (AMX-TILE and AMX-BF16) and the tile state is granted.
+pub fn amx_bf16() -> bool {
+    amx().bf16
+}
+
+#[derive(Clone, Copy, Default)]
+struct Amx {
+    int8: bool,
+    bf16: bool,
+}
+
+/// CPUID's AMX bits, the tile state asked for on the first call where there are tiles.
+#[cfg(target_arch = "x86_64")]
+fn amx() -> Amx {
     use std::sync::OnceLock;
-    static AVAILABLE: OnceLock<bool> = OnceLock::new();
+    static AVAILABLE: OnceLock<Amx> = OnceLock::new();
     *AVAILABLE.get_or_init(|| {
-        let leaf7 = std::arch::x86_64::__cpuid_count(7, 0);
-        let (tile, int8) = (leaf7.edx & (1 << 24) != 0, leaf7.edx & (1 << 25) != 0);
-        if !(tile && int8) {
-            return false;
+        let edx = std::arch::x86_64::__cpuid_count(7, 0).edx;
+        let bit = |n: u32| edx & (1 << n) != 0;
+        let (tile, bf16, int8) = (bit(24), bit(22), bit(25));
+        if !tile {
+            return Amx::default();
         }
         const ARCH_REQ_XCOMP_PERM: libc::c_long = 0x1023;
         const XFEATURE_XTILEDATA: libc::c_long = 18;
         // Safety: a plain syscall with two integer arguments.
         let granted =
             unsafe { libc::syscall(libc::SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) } == 0;
-        tracing::debug!(granted, "AMX tile state requested");
-        granted
+        tracing::debug!(granted, int8, bf16, "AMX tile state requested");
+        Amx {
+            int8: granted && int8,
+            bf16: granted && bf16,
+        }
     })
 }
 
 /// AMX is x86-64 only.
 #[cfg(not(target_arch = "x86_64"))]
-pub fn amx_int8() -> bool {
-    false
+fn amx() -> Amx {
+    Amx::default()
 }

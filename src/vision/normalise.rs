@@ -101,24 +101,28 @@ impl Normalisation {
             }
         }
         let mut inside = 0usize;
-        // The grid's nodes interpolated down to the current row, once per row (the fill runs
-        // row by row): each pixel then only interpolates along the row.
-        let mut row_nodes = [None; MAX_COLS];
-        let mut row = usize::MAX;
-        fill_mapped(w, h, norm, dst, |x, y, out| {
-            if gridded && y != row {
-                row = y;
-                along_column(&grid, (cols, rows), (y, h), &mut row_nodes);
-            }
-            let source = if gridded {
-                along_row(&row_nodes[..cols], (x, w)).or_else(|| exact(x, y))
-            } else {
-                exact(x, y)
-            };
-            let sample = source.and_then(|p| image.sample_bilinear(p.x, p.y));
-            *out = sample.unwrap_or([0.0; 3]);
-            inside += usize::from(sample.is_some());
-        });
+        if gridded && !norm.grey {
+            inside = warp_rgb_rows(image, &grid, (cols, rows), [w, h], norm, dst, &exact);
+        } else {
+            // The grid's nodes interpolated down to the current row, once per row (the fill
+            // runs row by row): each pixel then only interpolates along the row.
+            let mut row_nodes = [None; MAX_COLS];
+            let mut row = usize::MAX;
+            fill_mapped(w, h, norm, dst, |x, y, out| {
+                if gridded && y != row {
+                    row = y;
+                    along_column(&grid, (cols, rows), (y, h), &mut row_nodes);
+                }
+                let source = if gridded {
+                    along_row(&row_nodes[..cols], (x, w)).or_else(|| exact(x, y))
+                } else {
+                    exact(x, y)
+                };
+                let sample = source.and_then(|p| image.sample_bilinear(p.x, p.y));
+                *out = sample.unwrap_or([0.0; 3]);
+                inside += usize::from(sample.is_some());
+            });
+        }
         inside as f64 / (w * h) as f64
     }
 }
@@ -153,6 +157,48 @@ fn cell_of(v: usize, nodes: usize, len: usize) -> (usize, usize, f64) {
         0.0
     };
     (first, next, t)
+}
+
+/// [`Normalisation::warp`]'s fill of an RGB crop from its grid: each row's source pixels from
+/// the nodes (as [`along_row`] gives them, `exact` where a node has none), sampled and
+/// normalised sixteen at a time into the three NCHW planes of `dst`. Returns how many fell
+/// inside the image.
+fn warp_rgb_rows(
+    image: &RgbImage,
+    grid: &[Option<Point2<f64>>],
+    (cols, rows): (usize, usize),
+    [w, h]: [usize; 2],
+    norm: &PixelNormalisation,
+    dst: &mut [f32],
+    exact: &dyn Fn(usize, usize) -> Option<Point2<f64>>,
+) -> usize {
+    use crate::image::bilinear::LANES;
+    let plane = w * h;
+    debug_assert!(dst.len() >= 3 * plane);
+    // A multiply, not a divide, per value, as `fill_mapped` does.
+    let scale = norm.std.map(|s| 1.0 / s);
+    let mut row_nodes = [None; MAX_COLS];
+    let mut inside = 0;
+    let mut values = [[0f32; LANES]; 3];
+    for y in 0..h {
+        along_column(grid, (cols, rows), (y, h), &mut row_nodes);
+        for x0 in (0..w).step_by(LANES) {
+            let taps: [_; LANES] = std::array::from_fn(|j| {
+                let x = x0 + j;
+                let source = (x < w).then(|| along_row(&row_nodes[..cols], (x, w)).or_else(|| exact(x, y)));
+                source.flatten().and_then(|p| image.tap(p.x, p.y))
+            });
+            let n = LANES.min(w - x0);
+            inside += taps[..n].iter().filter(|t| t.is_some()).count();
+            let [r, g, b] = &mut values;
+            image.sample_normalised(&taps, norm.mean, scale, [r, g, b]);
+            for (k, lane) in values.iter().enumerate() {
+                let at = k * plane + y * w + x0;
+                dst[at..at + n].copy_from_slice(&lane[..n]);
+            }
+        }
+    }
+    inside
 }
 
 /// Every node column's source pixel at pixel row `y`, linear between the two node rows around

@@ -13,7 +13,7 @@ use tract_onnx::tract_core::{args_1, as_op, op_as_typed_op, op_out_of_plan};
 /// pools took 0.6 ms of its 4.8 (docs/PERFORMANCE.md, `bench profile`). Returns how many
 /// pools were replaced.
 pub(super) fn swap_max_pools(model: &mut TypedModel) -> TractResult<usize> {
-    swap_each(model, |model, node| {
+    super::swap_each(model, |model, node| {
         Ok(is_plain_2x2(model, node)?.then_some(MaxPool2x2))
     })
 }
@@ -22,25 +22,7 @@ pub(super) fn swap_max_pools(model: &mut TypedModel) -> TractResult<usize> {
 /// windows each hold at least one input value: ETH-XGaze's 3×3 stride-2 pool padded by one
 /// took tract 1.5 ms of its 15 (`bench profile`). Returns how many pools were replaced.
 pub(super) fn swap_row_pools(model: &mut TypedModel) -> TractResult<usize> {
-    swap_each(model, row_pool)
-}
-
-/// Replaces each node `op_for` gives an op for by that op, on the same inputs; how many.
-fn swap_each<O: TypedOp>(
-    model: &mut TypedModel,
-    op_for: impl Fn(&TypedModel, &TypedNode) -> TractResult<Option<O>>,
-) -> TractResult<usize> {
-    let mut swapped = 0;
-    for id in 0..model.nodes.len() {
-        let node = &model.nodes[id];
-        let Some(op) = op_for(model, node)? else {
-            continue;
-        };
-        let patch = TypedModelPatch::replace_single_op(model, node, &node.inputs, op)?;
-        patch.apply(model)?;
-        swapped += 1;
-    }
-    Ok(swapped)
+    super::swap_each(model, row_pool)
 }
 
 /// The [`MaxPoolRows`] that computes what `node` does, when there is one.

@@ -1,10 +1,11 @@
 //! Faster ops of ours for the tract ops and op chains that cost our networks most (`bench
 //! profile` shows where tract's time goes; docs/PERFORMANCE.md). Two ways in: swapped in after
-//! tract's declutter pass ([`swap_ours`]: pools, PReLU), or written into the ONNX graph before
+//! tract's declutter pass ([`swap_ours`]: pools, PReLU, f32 convolutions on AMX-BF16), or written into the ONNX graph before
 //! tract parses it as a node only our [`register`] makes loadable ([`fuse_dynamic_int8`]). Each
 //! computes the values of what it replaces, so the ONNX files, their specs and the parity
 //! fixtures stay those of the conversion; rten gets the graph as it is.
 
+mod bf16_conv;
 mod max_pool;
 mod prelu;
 mod quant_conv;
@@ -19,6 +20,7 @@ pub(super) struct Swapped {
     pub pools: usize,
     pub row_pools: usize,
     pub prelus: usize,
+    pub bf16_convs: usize,
 }
 
 /// Swaps every node one of our ops covers, in a decluttered model.
@@ -27,7 +29,27 @@ pub(super) fn swap_ours(model: &mut TypedModel) -> TractResult<Swapped> {
         pools: max_pool::swap_max_pools(model)?,
         row_pools: max_pool::swap_row_pools(model)?,
         prelus: prelu::swap_prelus(model)?,
+        bf16_convs: bf16_conv::swap_bf16_convs(model)?,
     })
+}
+
+/// Replaces each node `op_for` gives an op for by that op, on the node's first input (an op of
+/// ours holds the node's constants: a convolution's weights); how many.
+fn swap_each<O: TypedOp>(
+    model: &mut TypedModel,
+    op_for: impl Fn(&TypedModel, &TypedNode) -> TractResult<Option<O>>,
+) -> TractResult<usize> {
+    let mut swapped = 0;
+    for id in 0..model.nodes.len() {
+        let node = &model.nodes[id];
+        let Some(op) = op_for(model, node)? else {
+            continue;
+        };
+        let patch = TypedModelPatch::replace_single_op(model, node, &node.inputs[..1], op)?;
+        patch.apply(model)?;
+        swapped += 1;
+    }
+    Ok(swapped)
 }
 
 #[cfg(test)]
