@@ -111,30 +111,6 @@ impl RgbImage {
         self.data[i..i + 3].copy_from_slice(&rgb);
     }
 
-    /// Whether [`Self::sample_inside`] may sample at (x, y): its four neighbours are all in the
-    /// image (the last row and column excluded).
-    pub fn holds_quad(&self, x: f64, y: f64) -> bool {
-        x >= 0.0 && y >= 0.0 && x < (self.width - 1) as f64 && y < (self.height - 1) as f64
-    }
-
-    /// [`Self::sample_bilinear`] where [`Self::holds_quad`] is known to hold (for a whole row
-    /// of a crop, from its two ends): the same value, without the edge cases. Panics outside.
-    #[inline]
-    pub fn sample_inside(&self, x: f64, y: f64) -> [f32; 3] {
-        let (x0, y0) = (x as usize, y as usize);
-        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let stride = self.width as usize * 3;
-        let i = y0 * stride + x0 * 3;
-        let (top, bottom) = (&self.data[i..i + 6], &self.data[i + stride..i + stride + 6]);
-        let mut out = [0.0f32; 3];
-        for (k, v) in out.iter_mut().enumerate() {
-            let upper = top[k] as f32 * (1.0 - fx) + top[k + 3] as f32 * fx;
-            let lower = bottom[k] as f32 * (1.0 - fx) + bottom[k + 3] as f32 * fx;
-            *v = upper * (1.0 - fy) + lower * fy;
-        }
-        out
-    }
-
     /// Bilinear sample at a sub-pixel position; `None` outside the image (a crop that leaves the
     /// frame is filled by the caller, e.g. with black as the models were trained on).
     #[inline]
@@ -159,25 +135,17 @@ mod tests {
     }
 
     #[test]
-    fn sampling_inside_is_the_checked_sample() {
-        let mut img = RgbImage::new(5, 4);
-        for (i, v) in img.as_raw_mut().iter_mut().enumerate() {
-            *v = (i * 37 % 251) as u8;
-        }
-        for (x, y) in [(0.0, 0.0), (3.99, 2.5), (1.25, 2.999), (2.0, 1.0)] {
-            assert!(img.holds_quad(x, y));
-            assert_eq!(
-                Some(img.sample_inside(x, y)),
-                img.sample_bilinear(x, y),
-                "at ({x}, {y})"
-            );
-        }
-        assert!(
-            !img.holds_quad(4.0, 1.0),
-            "the last column has no right neighbour"
+    fn a_tap_on_the_last_column_or_row_steps_no_further() {
+        let img = RgbImage::new(5, 4);
+        let inside = img.tap(3.99, 2.5).unwrap();
+        assert_eq!(
+            (inside.index, inside.right, inside.down),
+            ((2 * 5 + 3) * 3, 3, 15)
         );
-        assert!(!img.holds_quad(1.0, 3.0), "nor the last row a lower one");
-        assert!(!img.holds_quad(f64::NAN, 1.0));
+        let corner = img.tap(4.0, 3.0).unwrap();
+        assert_eq!((corner.index, corner.right, corner.down), ((3 * 5 + 4) * 3, 0, 0));
+        assert_eq!(img.tap(4.001, 1.0), None);
+        assert_eq!(img.tap(f64::NAN, 1.0), None);
     }
 
     #[test]

@@ -62,25 +62,19 @@ impl RgbImage {
         out
     }
 
-    /// `taps[j]`'s value (0 where `None`), less `mean`, times `scale`, into `out[k][j]` for each
-    /// channel `k`: sixteen lanes at once where the CPU has AVX-512.
-    pub fn sample_normalised(
-        &self,
-        taps: &[Option<Tap>; LANES],
-        mean: [f32; 3],
-        scale: [f32; 3],
-        out: [&mut [f32]; 3],
-    ) {
+    /// `taps[j]`'s value (0 where `None`) into `out[k][j]` for each channel `k`: sixteen lanes
+    /// at once where the CPU has AVX-512.
+    pub fn sample_lanes(&self, taps: &[Option<Tap>; LANES], out: &mut [[f32; LANES]; 3]) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") && self.gathers_fit(taps) {
             // Safety: the CPU has AVX-512F, and every lane's four-byte reads lie inside the data.
-            unsafe { lanes::sample(self, taps, mean, scale, out) };
+            unsafe { lanes::sample(self, taps, out) };
             return;
         }
         for (j, tap) in taps.iter().enumerate() {
             let rgb = tap.map_or([0.0; 3], |t| self.sample_tap(&t));
             for k in 0..3 {
-                out[k][j] = (rgb[k] - mean[k]) * scale[k];
+                out[k][j] = rgb[k];
             }
         }
     }
@@ -107,13 +101,7 @@ mod lanes {
     /// # Safety
     /// AVX-512F must be available, and `image.gathers_fit(taps)`.
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn sample(
-        image: &RgbImage,
-        taps: &[Option<Tap>; LANES],
-        mean: [f32; 3],
-        scale: [f32; 3],
-        out: [&mut [f32]; 3],
-    ) {
+    pub unsafe fn sample(image: &RgbImage, taps: &[Option<Tap>; LANES], out: &mut [[f32; LANES]; 3]) {
         let (mut index, mut right, mut down) = ([0i32; LANES], [0i32; LANES], [0i32; LANES]);
         let (mut fx, mut fy) = ([0f32; LANES], [0f32; LANES]);
         let mut inside = 0u16;
@@ -142,7 +130,7 @@ mod lanes {
             let one = _mm512_set1_ps(1.0);
             let (gx, gy) = (_mm512_sub_ps(one, fx), _mm512_sub_ps(one, fy));
             let byte = _mm512_set1_epi32(0xFF);
-            for (k, row) in out.into_iter().enumerate() {
+            for (k, row) in out.iter_mut().enumerate() {
                 let channel = |v: __m512i| {
                     let shifted = _mm512_srlv_epi32(v, _mm512_set1_epi32(8 * k as i32));
                     _mm512_cvtepi32_ps(_mm512_and_si512(shifted, byte))
@@ -150,13 +138,8 @@ mod lanes {
                 let top = _mm512_add_ps(_mm512_mul_ps(channel(a), gx), _mm512_mul_ps(channel(b), fx));
                 let bottom = _mm512_add_ps(_mm512_mul_ps(channel(c), gx), _mm512_mul_ps(channel(d), fx));
                 let value = _mm512_add_ps(_mm512_mul_ps(top, gy), _mm512_mul_ps(bottom, fy));
-                // Outside lanes are 0 before the normalisation, as one by one.
-                let value = _mm512_maskz_mov_ps(inside, value);
-                let normalised = _mm512_mul_ps(
-                    _mm512_sub_ps(value, _mm512_set1_ps(mean[k])),
-                    _mm512_set1_ps(scale[k]),
-                );
-                _mm512_storeu_ps(row[..LANES].as_mut_ptr(), normalised);
+                // Outside lanes are 0, as one by one.
+                _mm512_storeu_ps(row.as_mut_ptr(), _mm512_maskz_mov_ps(inside, value));
             }
         }
     }
@@ -178,10 +161,6 @@ mod tests {
                 image.put_pixel(x, y, [0, 1, 2].map(|_| rng.below(256) as u8));
             }
         }
-        let (mean, scale) = (
-            [0.485 * 255.0, 0.456 * 255.0, 0.406 * 255.0],
-            [1.0 / 58.4, 1.0 / 57.1, 1.0 / 57.4],
-        );
         for round in 0..200 {
             let point = |_| {
                 let x = rng.below(4000) as f64 / 100.0 - 1.5;
@@ -194,14 +173,12 @@ mod tests {
             };
             let points: [(f64, f64); LANES] = std::array::from_fn(point);
             let taps = points.map(|(x, y)| image.tap(x, y));
-            let mut got = [[0f32; LANES]; 3];
-            let [r, g, b] = &mut got;
-            image.sample_normalised(&taps, mean, scale, [r, g, b]);
+            let mut got = [[f32::NAN; LANES]; 3];
+            image.sample_lanes(&taps, &mut got);
             for (j, &(x, y)) in points.iter().enumerate() {
                 let rgb = image.sample_bilinear(x, y).unwrap_or([0.0; 3]);
                 for k in 0..3 {
-                    let expected = (rgb[k] - mean[k]) * scale[k];
-                    assert_eq!(got[k][j].to_bits(), expected.to_bits(), "({x}, {y}) channel {k}");
+                    assert_eq!(got[k][j].to_bits(), rgb[k].to_bits(), "({x}, {y}) channel {k}");
                 }
             }
         }

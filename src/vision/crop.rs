@@ -2,7 +2,7 @@
 //! mapped to a raw-image position (an affine ROI, or a per-pixel warp through the camera model) and
 //! sampled bilinearly. Nothing is remapped at full frame size.
 
-use crate::image::RgbImage;
+use crate::image::{bilinear::LANES, RgbImage};
 use nalgebra::{Matrix2, Point2, Vector2};
 
 /// How 0..255 pixel values become tensor values: (pixel − mean) / std per channel, in RGB order
@@ -105,10 +105,9 @@ pub fn fill_from_roi(
     });
 }
 
-/// [`fill_from_roi`] into three colour planes, one sample row at a time: the samples of a
-/// tensor row at one sub-pixel offset lie on a segment, so a segment inside the image at both
-/// ends is sampled without edge checks (the face mesh's and the detector's crops, on every
-/// frame's critical path). The sums run in the same order as the mapped fill's.
+/// [`fill_from_roi`] into three colour planes, one sample row at a time, sixteen samples at
+/// once ([`RgbImage::sample_lanes`]): the face mesh's and the detector's crops, on every
+/// frame's critical path. The sums run in the same order as the mapped fill's.
 fn fill_rgb(
     image: &RgbImage,
     origin: &Vector2<f64>,
@@ -124,6 +123,7 @@ fn fill_rgb(
     let scale = norm.std.map(|s| 1.0 / s);
     let step = 1.0 / n as f64;
     let weight = 1.0 / (n * n) as f32;
+    let mut values = [[0f32; LANES]; 3];
     for y in 0..height {
         let span = y * width..(y + 1) * width;
         let (r, g, b) = (&mut r[span.clone()], &mut g[span.clone()], &mut b[span]);
@@ -134,23 +134,19 @@ fn fill_rgb(
             let t = y as f64 + (sy as f64 + 0.5) * step;
             for sx in 0..n {
                 let start = origin + du * ((sx as f64 + 0.5) * step) + dv * t;
-                let end = start + du * width.saturating_sub(1) as f64;
-                let mut add = |x: usize, rgb: [f32; 3]| {
-                    r[x] += rgb[0];
-                    g[x] += rgb[1];
-                    b[x] += rgb[2];
-                };
-                if image.holds_quad(start.x, start.y) && image.holds_quad(end.x, end.y) {
-                    for x in 0..width {
-                        let p = start + du * x as f64;
-                        add(x, image.sample_inside(p.x, p.y));
-                    }
-                } else {
-                    for x in 0..width {
-                        let p = start + du * x as f64;
-                        if let Some(rgb) = image.sample_bilinear(p.x, p.y) {
-                            add(x, rgb);
-                        }
+                for x0 in (0..width).step_by(LANES) {
+                    let count = LANES.min(width - x0);
+                    let taps = std::array::from_fn(|j| {
+                        let p = start + du * (x0 + j) as f64;
+                        (j < count).then(|| image.tap(p.x, p.y)).flatten()
+                    });
+                    // A sample outside adds 0, which leaves the sum as it is.
+                    image.sample_lanes(&taps, &mut values);
+                    let [vr, vg, vb] = &values;
+                    for (x, j) in (x0..x0 + count).zip(0..) {
+                        r[x] += vr[j];
+                        g[x] += vg[j];
+                        b[x] += vb[j];
                     }
                 }
             }

@@ -190,11 +190,12 @@ fn warp_rgb_rows(
             });
             let n = LANES.min(w - x0);
             inside += taps[..n].iter().filter(|t| t.is_some()).count();
-            let [r, g, b] = &mut values;
-            image.sample_normalised(&taps, norm.mean, scale, [r, g, b]);
+            image.sample_lanes(&taps, &mut values);
             for (k, lane) in values.iter().enumerate() {
                 let at = k * plane + y * w + x0;
-                dst[at..at + n].copy_from_slice(&lane[..n]);
+                for (d, &v) in dst[at..at + n].iter_mut().zip(lane) {
+                    *d = (v - norm.mean[k]) * scale[k];
+                }
             }
         }
     }
