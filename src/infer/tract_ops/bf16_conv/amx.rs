@@ -124,7 +124,7 @@ pub fn multiply(
     if !crate::infer::cpu::amx_bf16() {
         return Err("this CPU has no AMX-BF16".into());
     }
-    let fits = w.c_out.is_multiple_of(2 * TILE)
+    let fits = w.c_out.is_multiple_of(TILE)
         && block.high.len() == w.chunks * CHUNK_VALUES
         && pixels.is_multiple_of(2 * TILE)
         && output.len() >= w.c_out * pixels;
@@ -182,8 +182,10 @@ mod tiles {
         let weight_stride = w.row_len() * 2;
         let pixel_stride = 2 * TILE * 2 * 2;
         let out_stride = pixels * 4;
+        // Channels in pairs of tiles, then a last single tile of 16 (the face mesh's 16).
+        let paired = w.c_out / (2 * TILE) * (2 * TILE);
         unsafe {
-            for n0 in (0..w.c_out).step_by(2 * TILE) {
+            for n0 in (0..paired).step_by(2 * TILE) {
                 let bias = w.bias_tiles.as_ptr().add(n0 * TILE);
                 asm!(
                     "tileloadd tmm0, [{a} + {s}*1]",
@@ -250,6 +252,55 @@ mod tiles {
                     o1 = in(reg) o.add(TILE),
                     o2 = in(reg) o.add(TILE * pixels),
                     o3 = in(reg) o.add(TILE * pixels + TILE),
+                    s = in(reg) out_stride,
+                    options(nostack),
+                );
+            }
+            if paired < w.c_out {
+                let n0 = paired;
+                asm!(
+                    "tileloadd tmm0, [{a} + {s}*1]",
+                    "tileloadd tmm1, [{a} + {s}*1]",
+                    a = in(reg) w.bias_tiles.as_ptr().add(n0 * TILE),
+                    s = in(reg) TILE * 4,
+                    options(nostack, readonly),
+                );
+                for kc in 0..w.chunks {
+                    let at = n0 * w.row_len() + kc * 32;
+                    let (xh, xl) = (
+                        block.high.as_ptr().add(kc * CHUNK_VALUES),
+                        block.low.as_ptr().add(kc * CHUNK_VALUES),
+                    );
+                    asm!(
+                        "tileloadd tmm4, [{wh} + {ws}*1]",
+                        "tileloadd tmm5, [{wl} + {ws}*1]",
+                        "tileloadd tmm6, [{xh0} + {xs}*1]",
+                        "tileloadd tmm7, [{xh1} + {xs}*1]",
+                        "tdpbf16ps tmm0, tmm4, tmm6",
+                        "tdpbf16ps tmm1, tmm4, tmm7",
+                        "tdpbf16ps tmm0, tmm5, tmm6",
+                        "tdpbf16ps tmm1, tmm5, tmm7",
+                        "tileloadd tmm6, [{xl0} + {xs}*1]",
+                        "tileloadd tmm7, [{xl1} + {xs}*1]",
+                        "tdpbf16ps tmm0, tmm4, tmm6",
+                        "tdpbf16ps tmm1, tmm4, tmm7",
+                        wh = in(reg) w.high.as_ptr().add(at),
+                        wl = in(reg) w.low.as_ptr().add(at),
+                        xh0 = in(reg) xh,
+                        xh1 = in(reg) xh.add(2 * TILE),
+                        xl0 = in(reg) xl,
+                        xl1 = in(reg) xl.add(2 * TILE),
+                        ws = in(reg) weight_stride,
+                        xs = in(reg) pixel_stride,
+                        options(nostack, readonly),
+                    );
+                }
+                let o = output.as_mut_ptr().add(n0 * pixels + q0);
+                asm!(
+                    "tilestored [{o0} + {s}*1], tmm0",
+                    "tilestored [{o1} + {s}*1], tmm1",
+                    o0 = in(reg) o,
+                    o1 = in(reg) o.add(TILE),
                     s = in(reg) out_stride,
                     options(nostack),
                 );

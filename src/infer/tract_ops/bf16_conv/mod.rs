@@ -32,7 +32,7 @@ pub(super) fn swap_bf16_convs(model: &mut TypedModel) -> TractResult<usize> {
 
 /// The [`Bf16Conv`] that computes what `node` does, when there is one: an f32 convolution over
 /// a `[n, c, h, w]` image with constant weights and bias, one group, no dilation, stride 2
-/// across, outputs in whole tiles (16 pixels a row, 32 pixels and 32 channels in all).
+/// across, outputs in whole tiles (16 pixels a row, 32 pixels in all, 16 channels).
 fn bf16_conv(model: &TypedModel, node: &TypedNode) -> TractResult<Option<Bf16Conv>> {
     let Some(conv) = node.op_as::<Conv>() else {
         return Ok(None);
@@ -160,7 +160,7 @@ impl Bf16Conv {
         let covered = geometry.strides[1] == 2
             && ow.is_multiple_of(TILE)
             && (oh * ow).is_multiple_of(2 * TILE)
-            && c_out.is_multiple_of(2 * TILE)
+            && c_out.is_multiple_of(TILE)
             && c > 0
             && weights.len() == c_out * c * kh * kw;
         if !covered {

@@ -67,7 +67,8 @@ fn a_split_keeps_sixteen_significant_bits() {
 }
 
 /// ETH-XGaze's first convolution (7×7 stride 2 padded by 3, 3 → 64 channels) on a smaller
-/// image, a 3×3 one padded by 1 with channels that fill no chunk, and stride 1 down: the tiles
+/// image, a 3×3 one padded by 1 with channels that fill no chunk, stride 1 down, and the face
+/// mesh's (padded after only) with three and one channel tiles: the tiles
 /// against tract's own f32 convolution, to a 16-bit split's rounding. One bf16 product alone
 /// is ~1e-3 of the scale off, and fails this.
 #[test]
@@ -76,6 +77,8 @@ fn the_tiles_give_tracts_convolution_to_a_hundred_thousandth() {
         (3, [48, 64], 64, [7, 7], [2, 2], [3, 3, 3, 3]),
         (5, [32, 32], 32, [3, 3], [2, 2], [1, 1, 1, 1]),
         (2, [9, 64], 32, [3, 5], [1, 2], [0, 2, 1, 1]),
+        (3, [64, 64], 48, [3, 3], [2, 2], [0, 0, 1, 1]),
+        (3, [64, 64], 16, [3, 3], [2, 2], [0, 0, 1, 1]),
     ];
     for (c_in, hw, c_out, kernel, strides, pads) in cases {
         let model = conv_model(c_in, hw, c_out, kernel, strides, pads);
@@ -102,14 +105,14 @@ fn the_tiles_give_tracts_convolution_to_a_hundred_thousandth() {
     }
 }
 
-/// Stride 1 across, output rows that are no whole tiles, or channels that fill no two tiles:
+/// Stride 1 across, output rows that are no whole tiles, or channels that fill no whole tile:
 /// tract keeps them.
 #[test]
 fn shapes_the_tiles_do_not_cover_are_left_to_tract() {
     let cases = [
         (3, [32, 32], 32, [3, 3], [2, 1], [1, 1, 1, 1]),
         (3, [32, 40], 32, [3, 3], [2, 2], [1, 1, 1, 1]),
-        (3, [32, 32], 48, [3, 3], [2, 2], [1, 1, 1, 1]),
+        (3, [32, 32], 24, [3, 3], [2, 2], [1, 1, 1, 1]),
     ];
     for (c_in, hw, c_out, kernel, strides, pads) in cases {
         let mut model = conv_model(c_in, hw, c_out, kernel, strides, pads);
