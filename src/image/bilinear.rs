@@ -81,6 +81,7 @@ impl RgbImage {
 
     /// Whether each tap's four neighbours can be read as four bytes each (one past the pixel's
     /// three) inside the data, at offsets a gather's `i32` holds.
+    #[cfg(target_arch = "x86_64")]
     fn gathers_fit(&self, taps: &[Option<Tap>; LANES]) -> bool {
         self.data.len() < i32::MAX as usize
             && taps

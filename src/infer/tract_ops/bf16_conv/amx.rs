@@ -25,6 +25,8 @@ pub fn split(x: f32) -> (u16, u16) {
 /// The weights as tile rows: per output channel, `chunks · 32` bf16 (tap pairs side by side,
 /// zeros past the patch), high and low parts; the bias as one 16 × 16 tile per 16 channels
 /// (row `i` channel `i`'s bias), which the sums start from.
+// Read by the x86-64 tiles only (elsewhere the op is never swapped in).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub struct SplitWeights {
     pub c_out: usize,
     pub chunks: usize,
@@ -63,6 +65,7 @@ impl SplitWeights {
         }
     }
 
+    #[cfg(target_arch = "x86_64")]
     fn row_len(&self) -> usize {
         self.chunks * CHUNK_PAIRS * 2
     }
