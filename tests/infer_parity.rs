@@ -109,11 +109,6 @@ parity!(
     "ethxgaze_resnet18_int8"
 );
 parity!(
-    ethxgaze_dynint8_on_rten_matches_onnxruntime,
-    Engine::Rten,
-    "ethxgaze_resnet18_dynint8"
-);
-parity!(
     ethxgaze_dynint8_on_tract_matches_onnxruntime,
     Engine::Tract,
     "ethxgaze_resnet18_dynint8"
@@ -186,6 +181,24 @@ fn the_mediapipe_networks_run_our_pools_and_prelus_on_tract() {
             assert!(ops.iter().all(|o| !o.contains("Min+Mul")), "{name}: {ops:?}");
         }
     }
+}
+
+/// rten's int8 product is exact with VNNI and on ARM; on x86-64 without VNNI it is AVX2's
+/// `vpmaddubsw`, which saturates (its output here was 9e13 off on a Zen 3), so there the spec
+/// must pick another engine, and the parity holds only where rten is exact.
+#[test]
+fn ethxgaze_dynint8_on_rten_matches_onnxruntime_where_its_int8_is_exact() {
+    let spec = ModelSpec::load(&root().join("models/ethxgaze_resnet18_dynint8.toml")).unwrap();
+    if nico_gaze::infer::cpu::int8_dot_saturates() {
+        assert_ne!(
+            spec.engine(),
+            Engine::Rten,
+            "the spec picks rten where its int8 saturates"
+        );
+        println!("rten's parity not checked: x86-64 without VNNI, where its int8 product saturates");
+        return;
+    }
+    check_model(&entry("ethxgaze_resnet18_dynint8"), Engine::Rten);
 }
 
 /// tract runs the dynamic-int8 ETH-XGaze with every `ConvInteger` chain fused into our op

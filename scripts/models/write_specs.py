@@ -9,7 +9,8 @@ Schema 1 (flat, explicit; every table is optional unless stated):
   schema, name, file, sha256, bytes, task, precision, engine (optional:
   "tract" (the default) or "rten", the inference engine that runs it; set
   where rten measured faster, in `bench models` or the loop), engine_with_amx
-  (optional: the engine where the CPU has AMX int8 tiles), licence, licence_note,
+  (optional: the engine where the CPU has AMX int8 tiles), engine_without_vnni
+  (optional: the engine on x86-64 without VNNI), licence, licence_note,
   training_data_warning (gaze models)
   [input]          the image input: name, shape, dtype, layout, colour,
                    value_range, mean, std  (x = (pixel_0_255 - mean[c]) / std[c],
@@ -253,6 +254,9 @@ def specs():
     # Where the CPU has AMX int8 tiles, tract with the fused dynamic-int8 convolution of ours
     # (src/infer/tract_ops/quant_conv) runs it 2.6x faster than rten (docs/PERFORMANCE.md).
     S["ethxgaze_resnet18_dynint8"]["engine_with_amx"] = "tract"
+    # On x86-64 without VNNI rten's int8 product (AVX2 vpmaddubsw) saturates and its output is
+    # wrong; the fused convolution's AVX2 kernel is exact (src/infer/cpu.rs, int8_dot_saturates).
+    S["ethxgaze_resnet18_dynint8"]["engine_without_vnni"] = "tract"
     S["ethxgaze_resnet18_dynint8"]["provenance_extra"] = {
         "upstream": "dynamic int8 of ethxgaze_resnet18_f32.onnx",
         "script": "scripts/models/quantize_dynamic.py", "command": cmd("quantize_dynamic.py", "NICO_VENV_INT8")}
@@ -383,8 +387,9 @@ def main():
                "task": s["task"], "precision": s["precision"]}
         if "engine" in s:
             top["engine"] = s["engine"]
-        if "engine_with_amx" in s:
-            top["engine_with_amx"] = s["engine_with_amx"]
+        for field in ("engine_with_amx", "engine_without_vnni"):
+            if field in s:
+                top[field] = s[field]
         top.update({"licence": s["licence"], "licence_note": s["licence_note"]})
         if "training_data_warning" in s:
             top["training_data_warning"] = s["training_data_warning"]

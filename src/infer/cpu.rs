@@ -11,6 +11,21 @@ pub fn amx_bf16() -> bool {
     amx().bf16
 }
 
+/// x86-64 whose only 8-bit dot product is AVX2's `vpmaddubsw` (no AVX-512 VNNI, no AVX-VNNI:
+/// AMD Zen 1–3, Intel before Ice Lake). It adds two `u8 × i8` products in 16 bits and saturates,
+/// so rten's `ConvInteger`, which uses it, is inexact there: ETH-XGaze's dynamic int8 came out
+/// 9e13 off on a Zen 3 (tests/infer_parity.rs). Our fused convolution's AVX2 kernel is exact.
+pub fn int8_dot_saturates() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        !std::arch::is_x86_feature_detected!("avx512vnni") && !std::arch::is_x86_feature_detected!("avxvnni")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 #[derive(Clone, Copy, Default)]
 struct Amx {
     int8: bool,

@@ -127,6 +127,10 @@ pub struct ModelSpec {
     /// another: tract runs the dynamic-int8 convolutions on them with an op of ours.
     #[serde(default)]
     engine_with_amx: Option<String>,
+    /// The engine on x86-64 without VNNI ([`super::cpu::int8_dot_saturates`]), when that is
+    /// another: rten's int8 product saturates there, the fused convolution of ours does not.
+    #[serde(default)]
+    engine_without_vnni: Option<String>,
     pub licence: String,
     pub input: TensorSpec,
     #[serde(default)]
@@ -171,12 +175,26 @@ impl ModelSpec {
         if let Some(name) = &spec.engine_name {
             spec.engine = Engine::parse("engine", name).map_err(|e| spec.error(e.to_string()))?;
         }
-        if let Some(name) = &spec.engine_with_amx {
-            let engine = Engine::parse("engine_with_amx", name).map_err(|e| spec.error(e.to_string()))?;
-            if super::cpu::amx_int8() {
-                spec.engine = engine;
-                spec.engine_name = Some(name.clone());
+        let on_this_cpu = [
+            ("engine_with_amx", &spec.engine_with_amx, super::cpu::amx_int8()),
+            (
+                "engine_without_vnni",
+                &spec.engine_without_vnni,
+                super::cpu::int8_dot_saturates(),
+            ),
+        ];
+        let mut chosen = None;
+        for (field, name, applies) in on_this_cpu {
+            if let Some(name) = name {
+                let engine = Engine::parse(field, name).map_err(|e| spec.error(e.to_string()))?;
+                if applies && chosen.is_none() {
+                    chosen = Some((engine, name.clone()));
+                }
             }
+        }
+        if let Some((engine, name)) = chosen {
+            spec.engine = engine;
+            spec.engine_name = Some(name);
         }
         Ok(spec)
     }
@@ -395,6 +413,30 @@ mod tests {
         let message = engine("engine_with_amx = \"amx\"").unwrap_err().to_string();
         assert!(
             message.contains("`engine_with_amx`") && message.contains("\"tract\", \"rten\""),
+            "{message}"
+        );
+    }
+
+    /// `engine_without_vnni` wins on x86-64 without VNNI, unless this CPU has AMX too (AMX's
+    /// engine first); a wrong name is refused on every CPU.
+    #[test]
+    fn the_engine_without_vnni_is_taken_only_where_int8_products_saturate() {
+        use crate::infer::cpu::{amx_int8, int8_dot_saturates};
+        let engine = |line| ModelSpec::load(&spec_with(with_engine_line(line))).map(|s| s.engine());
+        let chosen = engine("engine = \"rten\"\nengine_without_vnni = \"tract\"").unwrap();
+        let expected = if int8_dot_saturates() {
+            Engine::Tract
+        } else {
+            Engine::Rten
+        };
+        assert_eq!(chosen, expected);
+        let both = engine("engine = \"tract\"\nengine_with_amx = \"rten\"\nengine_without_vnni = \"tract\"")
+            .unwrap();
+        let expected = if amx_int8() { Engine::Rten } else { Engine::Tract };
+        assert_eq!(both, expected);
+        let message = engine("engine_without_vnni = \"vnni\"").unwrap_err().to_string();
+        assert!(
+            message.contains("`engine_without_vnni`") && message.contains("\"tract\", \"rten\""),
             "{message}"
         );
     }

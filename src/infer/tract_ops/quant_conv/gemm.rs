@@ -1,6 +1,7 @@
 //! The integer matrix product at the heart of the fused convolution (`QuantConv`): `i8`
 //! weights times `u8` activations into `i32`, one row per output channel and one column per
-//! pixel, on Intel AMX tiles where the CPU has them, else a portable loop (the same exact sums).
+//! pixel, on Intel AMX tiles where the CPU has them, else AVX2 (x86-64 without AMX), else a
+//! portable loop: the same exact sums on each.
 //!
 //! The activations are read in AMX's "VNNI" order, four patch bytes of a pixel together: patch
 //! byte `k` of pixel `q` lies at `base[koffs[k / 64] + (k % 64 / 4) · group_stride + 4q + k % 4]`.
@@ -30,26 +31,41 @@ impl Columns<'_> {
     }
 }
 
-/// Weights as the kernels read them: `w - 128` as `i8` (exact for `u8` weights), one row of
-/// `chunks * 64` patch bytes per output channel, padded with zeros.
+/// Weights as the kernels read them: `w - 128` (exact for `u8` weights), one row of
+/// `chunks * 64` patch values per output channel, padded with zeros: as `i8` for AMX and the
+/// portable loop, widened to `i16` for AVX2 (whose exact product takes 16-bit pairs).
 pub struct PackedWeights {
     pub c_out: usize,
     pub chunks: usize,
     rows: Vec<i8>,
+    wide: Vec<i16>,
 }
 
 impl PackedWeights {
-    /// `weight(co, k)` for `k < k_len` is the raw `u8` weight of channel `co` at patch byte `k`.
-    pub fn new(c_out: usize, k_len: usize, weight: impl Fn(usize, usize) -> u8) -> Self {
+    /// `weight(co, k)` for `k < k_len` is the raw `u8` weight of channel `co` at patch byte `k`;
+    /// packed for `kernel` alone.
+    pub fn new(c_out: usize, k_len: usize, kernel: Kernel, weight: impl Fn(usize, usize) -> u8) -> Self {
         let chunks = k_len.div_ceil(CHUNK);
         let k_pad = chunks * CHUNK;
-        let mut rows = vec![0i8; c_out * k_pad];
-        for co in 0..c_out {
-            for k in 0..k_len {
-                rows[co * k_pad + k] = (i16::from(weight(co, k)) - 128) as i8;
+        let values = (0..c_out).flat_map(|co| (0..k_pad).map(move |k| (co, k)));
+        let centred = |(co, k): (usize, usize)| {
+            if k < k_len {
+                i16::from(weight(co, k)) - 128
+            } else {
+                0
             }
+        };
+        let (rows, wide) = if kernel == Kernel::Avx2 {
+            (Vec::new(), values.map(centred).collect())
+        } else {
+            (values.map(|v| centred(v) as i8).collect(), Vec::new())
+        };
+        Self {
+            c_out,
+            chunks,
+            rows,
+            wide,
         }
-        Self { c_out, chunks, rows }
     }
 
     fn row_len(&self) -> usize {
@@ -61,14 +77,44 @@ impl PackedWeights {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
     Amx,
+    Avx2,
     Portable,
 }
 
 impl Kernel {
-    /// AMX when this CPU and kernel allow it, else the portable loop.
+    /// AMX when this CPU and kernel allow it, else AVX2, else the portable loop.
     pub fn best() -> Self {
         if amx::available() {
             Kernel::Amx
+        } else if avx2::available() {
+            Kernel::Avx2
+        } else {
+            Kernel::Portable
+        }
+    }
+
+    /// Every kernel this CPU runs (for the tests to compare).
+    #[cfg(test)]
+    pub fn here() -> Vec<Self> {
+        let mut kernels = vec![Kernel::Portable];
+        if avx2::available() {
+            kernels.push(Kernel::Avx2);
+        }
+        if amx::available() {
+            kernels.push(Kernel::Amx);
+        }
+        kernels
+    }
+
+    /// This kernel, or the portable loop where it cannot take `c_out` channels.
+    pub fn for_channels(self, c_out: usize) -> Self {
+        let rows = match self {
+            Kernel::Amx => BLOCK,
+            Kernel::Avx2 => avx2::ROWS,
+            Kernel::Portable => 1,
+        };
+        if c_out.is_multiple_of(rows) {
+            self
         } else {
             Kernel::Portable
         }
@@ -76,7 +122,8 @@ impl Kernel {
 }
 
 /// `out[co * count + q] = Σ_k w(co, k) · a(k, q)` for `q < count` (for AMX a multiple of
-/// [`BLOCK`], as `c_out` must be).
+/// [`BLOCK`], as `c_out` must be; for AVX2 of [`BLOCK`] too, `c_out` of four), `w` packed for
+/// `kernel`.
 pub fn multiply(
     kernel: Kernel,
     a: &Columns,
@@ -105,6 +152,23 @@ pub fn multiply(
             // Safety: AMX is available and permitted (checked above), every tile load lies
             // inside `a.base` (`fits`) and `w.rows`, every store inside `out`.
             unsafe { amx::multiply(a, w, count, out) };
+        }
+        Kernel::Avx2 => {
+            let packed = w.wide.len() == w.c_out * w.row_len();
+            if !count.is_multiple_of(BLOCK)
+                || !w.c_out.is_multiple_of(avx2::ROWS)
+                || !packed
+                || !avx2::available()
+            {
+                return Err(format!(
+                    "AVX2 cannot take {count} pixels × {} channels here",
+                    w.c_out
+                ));
+            }
+            // Safety: AVX2 is available, `count` and `c_out` are whole blocks, the weights are
+            // widened (checked above); every load lies inside `a.base` (`fits`), every store
+            // inside `out`.
+            unsafe { avx2::multiply(a, w, count, out) };
         }
         Kernel::Portable => portable(a, w, count, out),
     }
@@ -216,6 +280,125 @@ mod amx {
     }
 }
 
+/// AVX2 without VNNI (AMD Zen 2/3, Intel before Ice Lake): `vpmaddwd` multiplies sixteen
+/// 16-bit pairs into eight exact `i32` sums — `vpmaddubsw`'s `u8 × i8` would be twice the rate
+/// but saturates at 16 bits, which full-range activations and centred weights reach. A block is
+/// four output channels × eight pixels in eight accumulators; pixels are taken 128 at a time so
+/// that their activations stay in L2 while every channel passes over them.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights, CHUNK, GROUP};
+    use std::arch::asm;
+    use std::arch::x86_64::*;
+
+    /// Output channels one block covers (the `asm!` names them).
+    pub const ROWS: usize = 4;
+    const PIXELS: usize = 8;
+    const PIXELS_IN_L2: usize = 128;
+
+    pub fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+
+    /// # Safety
+    /// AVX2 must be [`available`]; `count` a multiple of [`PIXELS`] and `w.c_out` of [`ROWS`];
+    /// `w.wide` packed; every chunk's pixels inside `a.base`; `out` at least `count * w.c_out`.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn multiply(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
+        let row_len = w.row_len();
+        for t0 in (0..count).step_by(PIXELS_IN_L2) {
+            let t1 = (t0 + PIXELS_IN_L2).min(count);
+            for co in (0..w.c_out).step_by(ROWS) {
+                // Safety (all below): reads of `w.wide`'s rows `co..co + ROWS` and of each
+                // chunk's 32 bytes at pixel `q0`, stores of eight sums at `q0` of those rows:
+                // inside, by the caller's promise.
+                unsafe {
+                    let weights = w.wide.as_ptr().add(co * row_len);
+                    for q0 in (t0..t1).step_by(PIXELS) {
+                        let mut acc = [_mm256_setzero_si256(); 2 * ROWS];
+                        for (kc, &off) in a.koffs.iter().enumerate() {
+                            let [a0, a1, a2, a3, a4, a5, a6, a7] = &mut acc;
+                            // `asm!` rather than intrinsics: our crate's debug assertions put a
+                            // bounds check in each intrinsic load (the loop ran at half speed).
+                            // A group: four pixels' four patch bytes each as 16-bit lanes, twice;
+                            // each channel's four weights broadcast; the pairs' sums added.
+                            asm!(
+                                "2:",
+                                "vpmovzxbw {x0}, [{px}]",
+                                "vpmovzxbw {x1}, [{px} + 16]",
+                                "vpbroadcastq {w}, [{pw}]",
+                                "vpmaddwd {t}, {x0}, {w}",
+                                "vpaddd {a0}, {a0}, {t}",
+                                "vpmaddwd {t}, {x1}, {w}",
+                                "vpaddd {a1}, {a1}, {t}",
+                                "vpbroadcastq {w}, [{pw} + {rs}]",
+                                "vpmaddwd {t}, {x0}, {w}",
+                                "vpaddd {a2}, {a2}, {t}",
+                                "vpmaddwd {t}, {x1}, {w}",
+                                "vpaddd {a3}, {a3}, {t}",
+                                "vpbroadcastq {w}, [{pw} + {rs} * 2]",
+                                "vpmaddwd {t}, {x0}, {w}",
+                                "vpaddd {a4}, {a4}, {t}",
+                                "vpmaddwd {t}, {x1}, {w}",
+                                "vpaddd {a5}, {a5}, {t}",
+                                "vpbroadcastq {w}, [{pw} + {rs3}]",
+                                "vpmaddwd {t}, {x0}, {w}",
+                                "vpaddd {a6}, {a6}, {t}",
+                                "vpmaddwd {t}, {x1}, {w}",
+                                "vpaddd {a7}, {a7}, {t}",
+                                "add {px}, {gs}",
+                                "add {pw}, 8",
+                                "dec {n}",
+                                "jnz 2b",
+                                px = inout(reg) a.base.as_ptr().add(off + q0 * GROUP) => _,
+                                pw = inout(reg) weights.add(kc * CHUNK) => _,
+                                n = inout(reg) CHUNK / GROUP => _,
+                                rs = in(reg) 2 * row_len,
+                                rs3 = in(reg) 6 * row_len,
+                                gs = in(reg) a.group_stride,
+                                x0 = out(ymm_reg) _,
+                                x1 = out(ymm_reg) _,
+                                w = out(ymm_reg) _,
+                                t = out(ymm_reg) _,
+                                a0 = inout(ymm_reg) *a0,
+                                a1 = inout(ymm_reg) *a1,
+                                a2 = inout(ymm_reg) *a2,
+                                a3 = inout(ymm_reg) *a3,
+                                a4 = inout(ymm_reg) *a4,
+                                a5 = inout(ymm_reg) *a5,
+                                a6 = inout(ymm_reg) *a6,
+                                a7 = inout(ymm_reg) *a7,
+                                options(nostack, readonly),
+                            );
+                        }
+                        for (r, acc) in acc.chunks_exact(2).enumerate() {
+                            // Each pixel's two half sums side by side: added, back in order.
+                            let sums =
+                                _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_hadd_epi32(acc[0], acc[1]));
+                            _mm256_storeu_si256(out.as_mut_ptr().add((co + r) * count + q0).cast(), sums);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod avx2 {
+    use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights};
+
+    pub const ROWS: usize = 4;
+
+    pub fn available() -> bool {
+        false
+    }
+
+    pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: usize, _: &mut [i32]) {
+        unreachable!("AVX2 is x86-64 only and never reported available here")
+    }
+}
+
 #[cfg(not(target_arch = "x86_64"))]
 mod amx {
     pub use crate::infer::cpu::amx_int8 as available;
@@ -235,16 +418,16 @@ mod tests {
     #[test]
     fn kernels_give_the_plain_sums() {
         let mut rng = crate::rng::SplitMix64::new(3);
-        let (count, c_out, chunks, group_stride) = (64, 64, 3, 300);
+        // 160 pixels: AVX2's pixels in L2 end one block and a part.
+        let (count, c_out, chunks, group_stride) = (160, 64, 3, 300);
         let koffs = [2 * 16 * group_stride, 0, 16 * group_stride + 8];
-        let base: Vec<u8> = (0..3 * 16 * group_stride + 64)
+        let base: Vec<u8> = (0..3 * 16 * group_stride + count * GROUP)
             .map(|_| rng.below(256) as u8)
             .collect();
         let raw: Vec<u8> = (0..c_out * chunks * CHUNK)
             .map(|_| rng.below(256) as u8)
             .collect();
         let k_len = chunks * CHUNK - 5;
-        let w = PackedWeights::new(c_out, k_len, |co, k| raw[co * chunks * CHUNK + k]);
         let a = Columns {
             base: &base,
             group_stride,
@@ -261,11 +444,8 @@ mod tests {
                     .sum()
             })
             .collect();
-        let mut kernels = vec![Kernel::Portable];
-        if Kernel::best() == Kernel::Amx {
-            kernels.push(Kernel::Amx);
-        }
-        for kernel in kernels {
+        for kernel in Kernel::here() {
+            let w = PackedWeights::new(c_out, k_len, kernel, |co, k| raw[co * chunks * CHUNK + k]);
             let mut out = vec![0; count * c_out];
             multiply(kernel, &a, &w, count, &mut out).unwrap();
             assert_eq!(out, expected, "{kernel:?}");
@@ -275,7 +455,7 @@ mod tests {
     #[test]
     fn pixels_past_the_buffer_are_refused() {
         let base = vec![0u8; 1000];
-        let w = PackedWeights::new(32, 64, |_, _| 0);
+        let w = PackedWeights::new(32, 64, Kernel::Portable, |_, _| 0);
         let a = Columns {
             base: &base,
             group_stride: 60,

@@ -151,7 +151,8 @@ impl QuantConv {
         let weight_sums = (0..c_out)
             .map(|co| (0..k_len).map(|k| i32::from(raw(co, k))).sum())
             .collect();
-        let packed = PackedWeights::new(c_out, k_len, raw);
+        let kernel = kernel.for_channels(c_out);
+        let packed = PackedWeights::new(c_out, k_len, kernel, raw);
         let taps: Vec<usize> = (0..kh * kw).map(|t| (t / kw) * wp + t % kw).collect();
         let direct = geometry.direct();
         let columns = if direct { wp } else { ow };
@@ -194,11 +195,6 @@ impl QuantConv {
             pixel_sums: vec![0; hp * wp],
             column_terms: vec![0; count],
         };
-        let kernel = if kernel == Kernel::Amx && !c_out.is_multiple_of(BLOCK) {
-            Kernel::Portable
-        } else {
-            kernel
-        };
         Some(Self {
             out: [oh, ow],
             layout: Layout {
@@ -228,6 +224,18 @@ impl QuantConv {
             // Safety: the CPU has the features the copy is compiled for.
             return unsafe { self.convolve_avx512(input, output) };
         }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // Safety: as above.
+            return unsafe { self.convolve_avx2(input, output) };
+        }
+        self.convolve_here(input, output)
+    }
+
+    /// The same for AVX2 (AMD Zen, older Intel): 8 wide.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn convolve_avx2(&self, input: &[f32], output: &mut [f32]) -> TractResult<()> {
         self.convolve_here(input, output)
     }
 

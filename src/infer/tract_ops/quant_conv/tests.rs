@@ -74,16 +74,13 @@ fn geometry(c_in: usize, h: usize, w: usize, k: usize, s: usize, p: usize) -> Ge
 /// channels that are not whole chunks, each on every kernel this CPU has.
 #[test]
 fn fused_convolutions_give_the_operators_values() {
-    let mut kernels = vec![Kernel::Portable];
-    if Kernel::best() == Kernel::Amx {
-        kernels.push(Kernel::Amx);
-    }
-    for kernel in kernels {
+    for kernel in Kernel::here() {
         case(geometry(64, 9, 7, 3, 1, 1), 32, kernel);
         case(geometry(64, 9, 8, 3, 2, 1), 64, kernel);
         case(geometry(128, 6, 5, 1, 2, 0), 32, kernel);
         case(geometry(24, 5, 6, 3, 1, 1), 32, kernel);
         case(geometry(64, 4, 4, 3, 1, 0), 48, kernel);
+        case(geometry(64, 4, 4, 3, 1, 0), 30, kernel);
     }
 }
 
