@@ -4,9 +4,9 @@
 //! infer`'s own single-image path (detector → face mesh → head pose → ETH-XGaze normalisation);
 //! the same normalised crop then runs through the f32 network and an int8 one, and the angle
 //! between their gaze directions is measured. Two int8 graphs: the static QOperator one on tract
-//! and the dynamic ConvInteger one on rten (the accurate profile's). Also tract-int8 against
-//! onnxruntime-int8 on the parity input, and the time per run of both networks (printed, not
-//! asserted).
+//! and the dynamic ConvInteger one on the engine its spec picks (the accurate profile's). Also
+//! tract-int8 against onnxruntime-int8 on the parity input, and the time per run of both
+//! networks on the first crops (printed, not asserted).
 //!
 //! `cargo test --test int8_accuracy -- --nocapture` prints the tables in models/README.md "## int8".
 
@@ -23,6 +23,8 @@ const IDENTITIES: [&str; 6] = ["obama", "astronaut", "hopper", "trump", "biden",
 const LONG_FOCAL_OVER_WIDTH: f64 = 1.6;
 /// Grey of the canvas the half-size face sits on (as the onnxruntime script).
 const CANVAS_GREY: u8 = 110;
+/// Crops timed (printed, never asserted).
+const TIMED_CROPS: usize = 8;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -132,8 +134,8 @@ fn camera(img: &RgbImage, focal_over_width: f64) -> Camera {
 struct Case {
     name: String,
     angle_deg: f64,
-    f32_ms: f64,
-    int8_ms: f64,
+    /// f32 and int8 ms a run, for the first [`TIMED_CROPS`] crops.
+    timed: Option<(f64, f64)>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -166,7 +168,7 @@ fn int8_eth_xgaze_in_tract_stays_within_1_5_degrees_of_f32_on_real_faces() {
 }
 
 /// The accurate profile's gaze network on the engine its spec picks here (tract with our fused
-/// convolution where the CPU has AMX, else rten): the bound, ≤ 1° from f32 on every input.
+/// convolution where the CPU has AMX or lacks VNNI, else rten): the bound, ≤ 1° from f32 on every input.
 #[test]
 fn dynamic_int8_eth_xgaze_on_its_engine_stays_within_1_degree_of_f32_on_real_faces() {
     int8_against_f32("ethxgaze_resnet18_dynint8", 1.0);
@@ -210,14 +212,18 @@ fn int8_against_f32(int8_name: &str, bound_deg: f64) {
                     .expect("the crop that gave f32 a gaze gives int8 one");
                 assert_eq!(g8.origin, g32.origin);
                 let angle_deg = angular_error_3d_deg(&g8.direction.into_inner(), &g32.direction.into_inner());
-                // Each network's input still holds this crop: time one more run of each.
-                let f32_ms = models.gaze.time_network_ms().unwrap();
-                let int8_ms = int8.time_network_ms().unwrap();
+                // Each network's input still holds this crop: time one more run of each, on the
+                // first crops only (the static int8 takes 4 s a run on tract without AMX).
+                let timed = (cases.len() < TIMED_CROPS).then(|| {
+                    (
+                        models.gaze.time_network_ms().unwrap(),
+                        int8.time_network_ms().unwrap(),
+                    )
+                });
                 cases.push(Case {
                     name,
                     angle_deg,
-                    f32_ms,
-                    int8_ms,
+                    timed,
                 });
             }
         }
@@ -240,10 +246,12 @@ fn int8_against_f32(int8_name: &str, bound_deg: f64) {
     );
     let within_1 = angles.iter().filter(|a| **a <= 1.0).count();
     println!("{within_1} of {n} within 1°");
+    let timed: Vec<(f64, f64)> = cases.iter().filter_map(|c| c.timed).collect();
     println!(
-        "time per run (median over the {n} crops): f32 {:.1} ms, int8 {:.1} ms",
-        median(cases.iter().map(|c| c.f32_ms).collect()),
-        median(cases.iter().map(|c| c.int8_ms).collect())
+        "time per run (median over {} crops): f32 {:.1} ms, int8 {:.1} ms",
+        timed.len(),
+        median(timed.iter().map(|t| t.0).collect()),
+        median(timed.iter().map(|t| t.1).collect())
     );
     assert!(n >= 20, "only {n} inputs gave a gaze; missed {missed:?}");
     assert!(
