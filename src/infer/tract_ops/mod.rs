@@ -13,6 +13,7 @@ mod quant_conv;
 pub(super) use quant_conv::{fuse_dynamic_int8, register};
 
 use tract_onnx::prelude::*;
+use tract_onnx::tract_core::internal::*;
 
 /// How many nodes of each kind [`swap_ours`] replaced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,6 +51,49 @@ fn swap_each<O: TypedOp>(
         swapped += 1;
     }
     Ok(swapped)
+}
+
+/// An NCHW f32 convolution of ours run image by image: the input checked against the `[c_in,
+/// h, w]` the op was built for, each image's `[c_out, oh, ow]` output written by `convolve`.
+///
+/// # Safety
+/// `convolve` writes every value of the output slice it is given (the tensor starts
+/// uninitialised; an error drops it unread).
+unsafe fn convolve_images(
+    op: &str,
+    input: &TValue,
+    [c_in, h, w]: [usize; 3],
+    [c_out, oh, ow]: [usize; 3],
+    mut convolve: impl FnMut(&[f32], &mut [f32]) -> TractResult<()>,
+) -> TractResult<TVec<TValue>> {
+    let shape = input.shape();
+    ensure!(
+        shape.len() == 4 && shape[1..] == [c_in, h, w],
+        "{op} on {shape:?}, built for [_, {c_in}, {h}, {w}]"
+    );
+    // Safety: the caller's promise.
+    let mut output = unsafe { Tensor::uninitialized::<f32>(&[shape[0], c_out, oh, ow])? };
+    let data = input.try_as_plain_ram()?;
+    let data = data.as_slice::<f32>()?;
+    let mut out = output.try_as_plain_ram_mut()?;
+    let out = out.as_slice_mut::<f32>()?;
+    for (image, result) in data
+        .chunks_exact(c_in * h * w)
+        .zip(out.chunks_exact_mut(c_out * oh * ow))
+    {
+        convolve(image, result)?;
+    }
+    Ok(tvec!(output.into_tvalue()))
+}
+
+/// The output fact of [`convolve_images`]: the input's batch, `[c_out, oh, ow]`.
+fn image_facts(inputs: &[&TypedFact], [c_out, oh, ow]: [usize; 3]) -> TractResult<TVec<TypedFact>> {
+    Ok(tvec!(f32::fact(&[
+        inputs[0].shape[0].clone(),
+        c_out.into(),
+        oh.into(),
+        ow.into()
+    ])))
 }
 
 #[cfg(test)]

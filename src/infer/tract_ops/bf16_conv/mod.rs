@@ -13,6 +13,7 @@
 
 mod amx;
 
+use crate::infer::tract_ops::{convolve_images, image_facts};
 use amx::{Block, SplitWeights, TILE};
 use std::sync::Mutex;
 use tract_onnx::prelude::*;
@@ -257,40 +258,26 @@ impl EvalOp for Bf16Conv {
 
     fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
         let input = args_1!(inputs);
-        let shape = input.shape();
         let g = &self.geometry;
-        ensure!(
-            shape.len() == 4 && shape[1..] == [g.c_in, g.h, g.w],
-            "Bf16Conv on {shape:?}, built for {g:?}"
-        );
         let [oh, ow] = self.out;
-        let c_out = self.weights.c_out;
         // Safety: `convolve` stores every tile of each image's output (every channel and pixel:
-        // both are whole tiles), and an error drops the tensor unread.
-        let mut output = unsafe { Tensor::uninitialized::<f32>(&[shape[0], c_out, oh, ow])? };
-        let data = input.try_as_plain_ram()?;
-        let data = data.as_slice::<f32>()?;
-        let mut out = output.try_as_plain_ram_mut()?;
-        let out = out.as_slice_mut::<f32>()?;
-        for (image, result) in data
-            .chunks_exact(g.c_in * g.h * g.w)
-            .zip(out.chunks_exact_mut(c_out * oh * ow))
-        {
-            self.convolve(image, result)?;
+        // both are whole tiles).
+        unsafe {
+            convolve_images(
+                "Bf16Conv",
+                &input,
+                [g.c_in, g.h, g.w],
+                [self.weights.c_out, oh, ow],
+                |image, result| self.convolve(image, result),
+            )
         }
-        Ok(tvec!(output.into_tvalue()))
     }
 }
 
 impl TypedOp for Bf16Conv {
     fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
         let [oh, ow] = self.out;
-        Ok(tvec!(f32::fact(&[
-            inputs[0].shape[0].clone(),
-            self.weights.c_out.into(),
-            oh.into(),
-            ow.into()
-        ])))
+        image_facts(inputs, [self.weights.c_out, oh, ow])
     }
 
     as_op!();

@@ -10,6 +10,7 @@ mod gemm;
 
 pub(in crate::infer) use fuse::{fuse_dynamic_int8, register};
 
+use crate::infer::tract_ops::{convolve_images, image_facts};
 use gemm::{Columns, Kernel, PackedWeights, BLOCK, CHUNK, GROUP};
 use std::sync::Mutex;
 use tract_onnx::prelude::*;
@@ -479,42 +480,26 @@ impl EvalOp for QuantConv {
 
     fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
         let input = args_1!(inputs);
-        let shape = input.shape();
         let g = &self.geometry;
-        ensure!(
-            shape.len() == 4 && shape[1..] == [g.c_in, g.h, g.w],
-            "QuantConv on {shape:?}, built for {g:?}"
-        );
-        let batch = shape[0];
         let [oh, ow] = self.out;
-        let c_out = self.weights.c_out;
         // Safety: `convolve` writes every value of each image's output (every channel, row and
-        // column), and an error drops the tensor unread.
-        let mut output = unsafe { Tensor::uninitialized::<f32>(&[batch, c_out, oh, ow])? };
-        let data = input.try_as_plain_ram()?;
-        let data = data.as_slice::<f32>()?;
-        let mut out = output.try_as_plain_ram_mut()?;
-        let out = out.as_slice_mut::<f32>()?;
-        for (image, result) in data
-            .chunks_exact(g.c_in * g.h * g.w)
-            .zip(out.chunks_exact_mut(c_out * oh * ow))
-        {
-            self.convolve(image, result)?;
+        // column).
+        unsafe {
+            convolve_images(
+                "QuantConv",
+                &input,
+                [g.c_in, g.h, g.w],
+                [self.weights.c_out, oh, ow],
+                |image, result| self.convolve(image, result),
+            )
         }
-        Ok(tvec!(output.into_tvalue()))
     }
 }
 
 impl TypedOp for QuantConv {
     fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
-        let batch = inputs[0].shape[0].clone();
         let [oh, ow] = self.out;
-        Ok(tvec!(f32::fact(&[
-            batch,
-            self.weights.c_out.into(),
-            oh.into(),
-            ow.into()
-        ])))
+        image_facts(inputs, [self.weights.c_out, oh, ow])
     }
 
     as_op!();
