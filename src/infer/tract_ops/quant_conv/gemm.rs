@@ -31,40 +31,102 @@ impl Columns<'_> {
     }
 }
 
-/// Weights as the kernels read them: `w - 128` (exact for `u8` weights), one row of
-/// `chunks * 64` patch values per output channel, padded with zeros: as `i8` for AMX and the
-/// portable loop, widened to `i16` for AVX2 (whose exact product takes 16-bit pairs).
+/// Weights as the kernels read them: `w - centre`, one row of `chunks * 64` patch values per
+/// output channel, padded with zeros: as `i8` for AMX, AVX2's narrow kernel and the portable
+/// loop, widened to `i16` for AVX2's general one (whose exact product takes 16-bit pairs).
 pub struct PackedWeights {
     pub c_out: usize,
     pub chunks: usize,
+    /// The kernel they are packed for: AVX2's narrow one wherever the weights allow it.
+    pub kernel: Kernel,
+    /// What each raw weight is shifted by: the kernels sum `(w - centre) · x`. 128 (exact for
+    /// any `u8`), or for the narrow kernel the centre that leaves the fewest outliers.
+    pub centre: i32,
     rows: Vec<i8>,
     wide: Vec<i16>,
+    /// The narrow kernel's weights farther than [`NARROW_REACH`] from the centre: their rows
+    /// hold the nearest value in reach, and what is left is added by [`add_outliers`].
+    outliers: Vec<Outlier>,
 }
+
+/// What a clamped weight left out: `rest · x(k, q)` belongs to channel `co`'s sums.
+struct Outlier {
+    co: usize,
+    k: usize,
+    rest: i32,
+}
+
+/// How far a weight may lie from its centre for `vpmaddubsw` to be exact: two products of
+/// `255 · 64` add up to 32 640, inside `i16`.
+const NARROW_REACH: i32 = 64;
+/// At most one weight in this many may lie out of reach for the narrow kernel: each costs a
+/// pass over the pixels (ETH-XGaze's dynamic int8 has one in 250 at worst, one in 5 000 overall).
+const OUTLIERS_PER: usize = 64;
 
 impl PackedWeights {
     /// `weight(co, k)` for `k < k_len` is the raw `u8` weight of channel `co` at patch byte `k`;
-    /// packed for `kernel` alone.
+    /// packed for `kernel`, or for AVX2 its narrow kernel where few enough weights lie out of
+    /// its reach (the bell of trained weights: their range is set by a handful).
     pub fn new(c_out: usize, k_len: usize, kernel: Kernel, weight: impl Fn(usize, usize) -> u8) -> Self {
         let chunks = k_len.div_ceil(CHUNK);
         let k_pad = chunks * CHUNK;
-        let values = (0..c_out).flat_map(|co| (0..k_pad).map(move |k| (co, k)));
-        let centred = |(co, k): (usize, usize)| {
-            if k < k_len {
-                i16::from(weight(co, k)) - 128
-            } else {
-                0
+        let mut histogram = [0usize; 256];
+        for co in 0..c_out {
+            for k in 0..k_len {
+                histogram[usize::from(weight(co, k))] += 1;
             }
+        }
+        // The centre whose reach holds the most weights.
+        let held = |c: i32| -> usize {
+            let lo = (c - NARROW_REACH).max(0) as usize;
+            let hi = (c + NARROW_REACH).min(255) as usize;
+            histogram[lo..=hi].iter().sum()
         };
-        let (rows, wide) = if kernel == Kernel::Avx2 {
-            (Vec::new(), values.map(centred).collect())
+        let (best, held_best) = (0..256)
+            .map(|c| (c, held(c)))
+            .fold((128, 0), |b, h| if h.1 > b.1 { h } else { b });
+        let narrow = (c_out * k_len - held_best) * OUTLIERS_PER <= c_out * k_len;
+        let kernel = match kernel {
+            Kernel::Avx2 | Kernel::Avx2Narrow if narrow => Kernel::Avx2Narrow,
+            Kernel::Avx2Narrow => Kernel::Avx2,
+            other => other,
+        };
+        let centre = if kernel == Kernel::Avx2Narrow { best } else { 128 };
+        let reach = if kernel == Kernel::Avx2Narrow {
+            NARROW_REACH
         } else {
-            (values.map(|v| centred(v) as i8).collect(), Vec::new())
+            i32::MAX
+        };
+        let mut outliers = Vec::new();
+        let mut centred = |co: usize, k: usize| -> i32 {
+            if k >= k_len {
+                return 0;
+            }
+            let v = i32::from(weight(co, k)) - centre;
+            let held = v.clamp(-reach, reach);
+            if held != v {
+                outliers.push(Outlier {
+                    co,
+                    k,
+                    rest: v - held,
+                });
+            }
+            held
+        };
+        let values = (0..c_out).flat_map(|co| (0..k_pad).map(move |k| (co, k)));
+        let (rows, wide) = if kernel == Kernel::Avx2 {
+            (Vec::new(), values.map(|(co, k)| centred(co, k) as i16).collect())
+        } else {
+            (values.map(|(co, k)| centred(co, k) as i8).collect(), Vec::new())
         };
         Self {
             c_out,
             chunks,
+            kernel,
+            centre,
             rows,
             wide,
+            outliers,
         }
     }
 
@@ -77,7 +139,12 @@ impl PackedWeights {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
     Amx,
+    /// `vpmaddwd` on 16-bit pairs: exact for any weights.
     Avx2,
+    /// `vpmaddubsw` on byte pairs, twice as many products a step: exact for weights within
+    /// [`NARROW_REACH`] of their centre, the rest added apart (chosen at packing, where few
+    /// weights lie farther; never asked for).
+    Avx2Narrow,
     Portable,
 }
 
@@ -110,7 +177,7 @@ impl Kernel {
     pub fn for_channels(self, c_out: usize) -> Self {
         let rows = match self {
             Kernel::Amx => BLOCK,
-            Kernel::Avx2 => avx2::ROWS,
+            Kernel::Avx2 | Kernel::Avx2Narrow => avx2::ROWS,
             Kernel::Portable => 1,
         };
         if c_out.is_multiple_of(rows) {
@@ -121,16 +188,10 @@ impl Kernel {
     }
 }
 
-/// `out[co * count + q] = Σ_k w(co, k) · a(k, q)` for `q < count` (for AMX a multiple of
-/// [`BLOCK`], as `c_out` must be; for AVX2 of [`BLOCK`] too, `c_out` of four), `w` packed for
-/// `kernel`.
-pub fn multiply(
-    kernel: Kernel,
-    a: &Columns,
-    w: &PackedWeights,
-    count: usize,
-    out: &mut [i32],
-) -> Result<(), String> {
+/// `out[co * count + q] = Σ_k (w(co, k) - centre) · a(k, q)` for `q < count`, on the kernel
+/// `w` is packed for (for AMX and AVX2 `count` a multiple of [`BLOCK`]; `c_out` of [`BLOCK`]
+/// for AMX, of four for AVX2).
+pub fn multiply(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) -> Result<(), String> {
     if a.koffs.len() != w.chunks {
         return Err(format!(
             "{} chunks of activations for {} of weights",
@@ -141,38 +202,53 @@ pub fn multiply(
     if !a.fits(count) || out.len() < count * w.c_out {
         return Err(format!("{count} pixels do not fit the buffers"));
     }
-    match kernel {
+    let refused = |name: &str| {
+        Err(format!(
+            "{name} cannot take {count} pixels × {} channels here",
+            w.c_out
+        ))
+    };
+    match w.kernel {
         Kernel::Amx => {
             if !count.is_multiple_of(BLOCK) || !w.c_out.is_multiple_of(BLOCK) || !amx::available() {
-                return Err(format!(
-                    "AMX cannot take {count} pixels × {} channels here",
-                    w.c_out
-                ));
+                return refused("AMX");
             }
             // Safety: AMX is available and permitted (checked above), every tile load lies
             // inside `a.base` (`fits`) and `w.rows`, every store inside `out`.
             unsafe { amx::multiply(a, w, count, out) };
         }
-        Kernel::Avx2 => {
-            let packed = w.wide.len() == w.c_out * w.row_len();
-            if !count.is_multiple_of(BLOCK)
-                || !w.c_out.is_multiple_of(avx2::ROWS)
-                || !packed
-                || !avx2::available()
-            {
-                return Err(format!(
-                    "AVX2 cannot take {count} pixels × {} channels here",
-                    w.c_out
-                ));
+        Kernel::Avx2 | Kernel::Avx2Narrow => {
+            let whole = count.is_multiple_of(BLOCK) && w.c_out.is_multiple_of(avx2::ROWS);
+            if !whole || !avx2::available() {
+                return refused("AVX2");
             }
             // Safety: AVX2 is available, `count` and `c_out` are whole blocks, the weights are
-            // widened (checked above); every load lies inside `a.base` (`fits`), every store
-            // inside `out`.
-            unsafe { avx2::multiply(a, w, count, out) };
+            // packed for the kernel (`new` chose it); every load lies inside `a.base` (`fits`),
+            // every store inside `out`.
+            unsafe {
+                if w.kernel == Kernel::Avx2 {
+                    avx2::multiply(a, w, count, out)
+                } else {
+                    avx2::multiply_narrow(a, w, count, out)
+                }
+            };
+            add_outliers(a, w, count, out);
         }
         Kernel::Portable => portable(a, w, count, out),
     }
     Ok(())
+}
+
+/// What the narrow kernel's clamped weights left out, added to their channels' sums.
+fn add_outliers(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
+    for o in &w.outliers {
+        let (chunk, byte) = (o.k / CHUNK, o.k % CHUNK);
+        let group = &a.base[a.koffs[chunk] + (byte / GROUP) * a.group_stride..][..count * GROUP];
+        let sums = &mut out[o.co * count..][..count];
+        for (sum, xs) in sums.iter_mut().zip(group.chunks_exact(GROUP)) {
+            *sum = sum.wrapping_add(o.rest * i32::from(xs[byte % GROUP]));
+        }
+    }
 }
 
 fn portable(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
@@ -280,11 +356,14 @@ mod amx {
     }
 }
 
-/// AVX2 without VNNI (AMD Zen 2/3, Intel before Ice Lake): `vpmaddwd` multiplies sixteen
-/// 16-bit pairs into eight exact `i32` sums — `vpmaddubsw`'s `u8 × i8` would be twice the rate
-/// but saturates at 16 bits, which full-range activations and centred weights reach. A block is
-/// four output channels × eight pixels in eight accumulators; pixels are taken 128 at a time so
-/// that their activations stay in L2 while every channel passes over them.
+/// AVX2 without VNNI (AMD Zen 2/3, Intel before Ice Lake), two kernels. `vpmaddwd` multiplies
+/// sixteen 16-bit pairs into eight exact `i32` sums, for any weights: a block is four output
+/// channels × eight pixels in eight accumulators. `vpmaddubsw` multiplies 32 `u8 × i8` pairs
+/// into sixteen 16-bit sums, which saturate unless the weights lie within [`NARROW_REACH`] of
+/// their centre (the few that do not are clamped, their rest added apart by `add_outliers`);
+/// `vpmaddwd` by ones then adds those pairs into eight `i32` — the narrow kernel,
+/// four channels × sixteen pixels a block, ~1.6× the other's products a second on Zen 3. Pixels
+/// are taken 128 at a time so that their activations stay in L2 while every channel passes.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights, CHUNK, GROUP};
@@ -382,6 +461,99 @@ mod avx2 {
             }
         }
     }
+
+    /// As [`multiply`], for weights packed narrow (`w.rows`, clamped to [`NARROW_REACH`]).
+    ///
+    /// # Safety
+    /// As [`multiply`], with `w.rows` packed instead of `w.wide`.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn multiply_narrow(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
+        const NARROW_PIXELS: usize = 16;
+        let row_len = w.row_len();
+        let ones = _mm256_set1_epi16(1);
+        for t0 in (0..count).step_by(PIXELS_IN_L2) {
+            let t1 = (t0 + PIXELS_IN_L2).min(count);
+            for co in (0..w.c_out).step_by(ROWS) {
+                // Safety (all below): reads of `w.rows`' rows `co..co + ROWS` and of each
+                // chunk's 64 bytes at pixel `q0`, stores of sixteen sums at `q0` of those rows:
+                // inside, by the caller's promise.
+                unsafe {
+                    let weights = w.rows.as_ptr().add(co * row_len);
+                    for q0 in (t0..t1).step_by(NARROW_PIXELS) {
+                        let mut acc = [_mm256_setzero_si256(); 2 * ROWS];
+                        for (kc, &off) in a.koffs.iter().enumerate() {
+                            let [a0, a1, a2, a3, a4, a5, a6, a7] = &mut acc;
+                            // A group: sixteen pixels' four patch bytes, as two rows of eight;
+                            // each channel's four weights broadcast; the byte pairs' 16-bit
+                            // sums, then those pairs' sums in 32 bits, added per pixel.
+                            asm!(
+                                "2:",
+                                "vmovdqu {x0}, [{px}]",
+                                "vmovdqu {x1}, [{px} + 32]",
+                                "vpbroadcastd {w}, [{pw}]",
+                                "vpmaddubsw {t}, {x0}, {w}",
+                                "vpmaddwd {t}, {t}, {ones}",
+                                "vpaddd {a0}, {a0}, {t}",
+                                "vpmaddubsw {t}, {x1}, {w}",
+                                "vpmaddwd {t}, {t}, {ones}",
+                                "vpaddd {a1}, {a1}, {t}",
+                                "vpbroadcastd {w}, [{pw} + {rs}]",
+                                "vpmaddubsw {t}, {x0}, {w}",
+                                "vpmaddwd {t}, {t}, {ones}",
+                                "vpaddd {a2}, {a2}, {t}",
+                                "vpmaddubsw {t}, {x1}, {w}",
+                                "vpmaddwd {t}, {t}, {ones}",
+                                "vpaddd {a3}, {a3}, {t}",
+                                "vpbroadcastd {w}, [{pw} + {rs} * 2]",
+                                "vpmaddubsw {t}, {x0}, {w}",
+                                "vpmaddwd {t}, {t}, {ones}",
+                                "vpaddd {a4}, {a4}, {t}",
+                                "vpmaddubsw {t}, {x1}, {w}",
+                                "vpmaddwd {t}, {t}, {ones}",
+                                "vpaddd {a5}, {a5}, {t}",
+                                "vpbroadcastd {w}, [{pw} + {rs3}]",
+                                "vpmaddubsw {t}, {x0}, {w}",
+                                "vpmaddwd {t}, {t}, {ones}",
+                                "vpaddd {a6}, {a6}, {t}",
+                                "vpmaddubsw {t}, {x1}, {w}",
+                                "vpmaddwd {t}, {t}, {ones}",
+                                "vpaddd {a7}, {a7}, {t}",
+                                "add {px}, {gs}",
+                                "add {pw}, 4",
+                                "dec {n}",
+                                "jnz 2b",
+                                px = inout(reg) a.base.as_ptr().add(off + q0 * GROUP) => _,
+                                pw = inout(reg) weights.add(kc * CHUNK) => _,
+                                n = inout(reg) CHUNK / GROUP => _,
+                                rs = in(reg) row_len,
+                                rs3 = in(reg) 3 * row_len,
+                                gs = in(reg) a.group_stride,
+                                ones = in(ymm_reg) ones,
+                                x0 = out(ymm_reg) _,
+                                x1 = out(ymm_reg) _,
+                                w = out(ymm_reg) _,
+                                t = out(ymm_reg) _,
+                                a0 = inout(ymm_reg) *a0,
+                                a1 = inout(ymm_reg) *a1,
+                                a2 = inout(ymm_reg) *a2,
+                                a3 = inout(ymm_reg) *a3,
+                                a4 = inout(ymm_reg) *a4,
+                                a5 = inout(ymm_reg) *a5,
+                                a6 = inout(ymm_reg) *a6,
+                                a7 = inout(ymm_reg) *a7,
+                                options(nostack, readonly),
+                            );
+                        }
+                        for (r, halves) in acc.chunks_exact(2).enumerate() {
+                            let o = out.as_mut_ptr().add((co + r) * count + q0);
+                            _mm256_storeu_si256(o.cast(), halves[0]);
+                            _mm256_storeu_si256(o.add(PIXELS).cast(), halves[1]);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[cfg(not(target_arch = "x86_64"))]
@@ -395,6 +567,10 @@ mod avx2 {
     }
 
     pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: usize, _: &mut [i32]) {
+        unreachable!("AVX2 is x86-64 only and never reported available here")
+    }
+
+    pub unsafe fn multiply_narrow(_: &Columns, _: &PackedWeights, _: usize, _: &mut [i32]) {
         unreachable!("AVX2 is x86-64 only and never reported available here")
     }
 }
@@ -413,20 +589,25 @@ mod amx {
 mod tests {
     use super::*;
 
-    /// Random activations and weights: every kernel gives the plain sums, on a group stride
-    /// that is not the pixel count and chunk offsets out of order.
+    /// Random activations and weights, full range, 7-bit and a bell with outliers (the
+    /// extremes of reach where activations are 255): every kernel gives the plain sums, on a
+    /// group stride that is not the pixel count and chunk offsets out of order.
     #[test]
     fn kernels_give_the_plain_sums() {
         let mut rng = crate::rng::SplitMix64::new(3);
         // 160 pixels: AVX2's pixels in L2 end one block and a part.
         let (count, c_out, chunks, group_stride) = (160, 64, 3, 300);
         let koffs = [2 * 16 * group_stride, 0, 16 * group_stride + 8];
-        let base: Vec<u8> = (0..3 * 16 * group_stride + count * GROUP)
+        let mut base: Vec<u8> = (0..3 * 16 * group_stride + count * GROUP)
             .map(|_| rng.below(256) as u8)
             .collect();
-        let raw: Vec<u8> = (0..c_out * chunks * CHUNK)
-            .map(|_| rng.below(256) as u8)
-            .collect();
+        // Pixel 5's first two patch bytes of every group at the top.
+        for &off in &koffs {
+            for g in 0..CHUNK / GROUP {
+                let at = off + g * group_stride + 5 * GROUP;
+                base[at..at + 2].fill(255);
+            }
+        }
         let k_len = chunks * CHUNK - 5;
         let a = Columns {
             base: &base,
@@ -436,19 +617,50 @@ mod tests {
         let at = |k: usize, q: usize| {
             base[koffs[k / CHUNK] + (k % CHUNK / GROUP) * group_stride + q * GROUP + k % GROUP]
         };
-        let expected: Vec<i32> = (0..c_out * count)
-            .map(|i| {
-                let (co, q) = (i / count, i % count);
-                (0..k_len)
-                    .map(|k| i32::from(at(k, q)) * (i32::from(raw[co * chunks * CHUNK + k]) - 128))
-                    .sum()
-            })
+        let full: Vec<u8> = (0..c_out * chunks * CHUNK)
+            .map(|_| rng.below(256) as u8)
             .collect();
-        for kernel in Kernel::here() {
-            let w = PackedWeights::new(c_out, k_len, kernel, |co, k| raw[co * chunks * CHUNK + k]);
-            let mut out = vec![0; count * c_out];
-            multiply(kernel, &a, &w, count, &mut out).unwrap();
-            assert_eq!(out, expected, "{kernel:?}");
+        // 7-bit weights as `reduce_range` writes them, 0 and 127 side by side in each row.
+        let mut seven_bit: Vec<u8> = (0..c_out * chunks * CHUNK)
+            .map(|_| rng.below(128) as u8)
+            .collect();
+        for row in seven_bit.chunks_exact_mut(chunks * CHUNK) {
+            row[..4].copy_from_slice(&[127, 127, 0, 0]);
+        }
+        // A trained layer's bell: nearly all within reach, a few far out (0 and 255, every
+        // other row: one weight in 190), to be added apart.
+        let mut bell: Vec<u8> = (0..c_out * chunks * CHUNK)
+            .map(|_| 70 + rng.below(120) as u8)
+            .collect();
+        for row in bell.chunks_exact_mut(chunks * CHUNK).step_by(2) {
+            row[..2].copy_from_slice(&[255, 0]);
+        }
+        let narrow = avx2::available();
+        for (raw, narrow_here) in [(&full, false), (&seven_bit, narrow), (&bell, narrow)] {
+            for kernel in Kernel::here() {
+                let w = PackedWeights::new(c_out, k_len, kernel, |co, k| raw[co * chunks * CHUNK + k]);
+                if kernel == Kernel::Avx2 {
+                    let expected = if narrow_here {
+                        Kernel::Avx2Narrow
+                    } else {
+                        Kernel::Avx2
+                    };
+                    assert_eq!(w.kernel, expected);
+                }
+                let expected: Vec<i32> = (0..c_out * count)
+                    .map(|i| {
+                        let (co, q) = (i / count, i % count);
+                        (0..k_len)
+                            .map(|k| {
+                                i32::from(at(k, q)) * (i32::from(raw[co * chunks * CHUNK + k]) - w.centre)
+                            })
+                            .sum()
+                    })
+                    .collect();
+                let mut out = vec![0; count * c_out];
+                multiply(&a, &w, count, &mut out).unwrap();
+                assert_eq!(out, expected, "{:?}", w.kernel);
+            }
         }
     }
 
@@ -463,16 +675,13 @@ mod tests {
         };
         let mut out = vec![0; 32 * 32];
         // The last group row starts at 15 · 60 = 900: 25 pixels of 4 bytes fit, 26 do not.
-        assert!(multiply(Kernel::Portable, &a, &w, 26, &mut out).is_err());
-        assert!(multiply(Kernel::Portable, &a, &w, 25, &mut out).is_ok());
+        assert!(multiply(&a, &w, 26, &mut out).is_err());
+        assert!(multiply(&a, &w, 25, &mut out).is_ok());
         let a = Columns {
             base: &base,
             group_stride: 60,
             koffs: &[0, 64],
         };
-        assert!(
-            multiply(Kernel::Portable, &a, &w, 1, &mut out).is_err(),
-            "chunk count"
-        );
+        assert!(multiply(&a, &w, 1, &mut out).is_err(), "chunk count");
     }
 }

@@ -68,7 +68,6 @@ pub(super) struct QuantConv {
     weight_zero: i32,
     weight_scale: f32,
     bias: Arc<Vec<f32>>,
-    kernel: Kernel,
     /// One run's buffers, kept from run to run (a plan runs its nodes one at a time).
     scratch: Arc<Mutex<Scratch>>,
 }
@@ -110,7 +109,7 @@ impl std::fmt::Debug for QuantConv {
         write!(
             f,
             "QuantConv({:?} → {} channels, {:?})",
-            self.geometry, self.weights.c_out, self.kernel
+            self.geometry, self.weights.c_out, self.weights.kernel
         )
     }
 }
@@ -212,7 +211,6 @@ impl QuantConv {
             weight_zero: i32::from(weight_zero),
             weight_scale,
             bias: Arc::new(bias.to_vec()),
-            kernel,
             scratch: Arc::new(Mutex::new(scratch)),
             geometry,
         })
@@ -313,13 +311,14 @@ impl QuantConv {
         }
         // One thread: two halves side by side on tract's pool ran 13.3 → 18.0 ms here (the
         // two vCPUs may share one core's AMX unit; docs/PERFORMANCE.md).
-        gemm::multiply(self.kernel, &columns, &self.weights, l.count_padded, sums)
+        gemm::multiply(&columns, &self.weights, l.count_padded, sums)
             .map_err(|e| format_err!("QuantConv: {e}"))?;
-        // Σ(x − xz)(w − wz) = Σx(w − 128) + (128 − wz)Σx − xz Σw + k xz wz.
+        // Σ(x − xz)(w − wz) = Σx(w − c) + (c − wz)Σx − xz Σw + k xz wz, c the packing's centre.
         let (xz, wz) = (i32::from(zero), self.weight_zero);
+        let centre = self.weights.centre;
         let k_term = (g.patch_len() as i32).wrapping_mul(xz).wrapping_mul(wz);
         for &(q, _) in &l.pixels {
-            column_terms[q] = column_terms[q].wrapping_mul(128 - wz).wrapping_add(k_term);
+            column_terms[q] = column_terms[q].wrapping_mul(centre - wz).wrapping_add(k_term);
         }
         let scaling = Scaling {
             sums,

@@ -37,17 +37,19 @@ fn reference(g: &Geometry, input: &[f32], weights: &[u8], wz: u8, ws: f32, bias:
     out
 }
 
-fn case(g: Geometry, c_out: usize, kernel: Kernel) {
+/// Weights drawn from `weights`' range with their zero point `wz`.
+fn case(g: Geometry, c_out: usize, kernel: Kernel, weights: (std::ops::Range<usize>, u8)) {
     let mut rng = crate::rng::SplitMix64::new(11);
     let input: Vec<f32> = (0..g.c_in * g.h * g.w)
         .map(|_| rng.below(2001) as f32 / 1000.0 - 0.7)
         .collect();
     let [kh, kw] = g.kernel;
+    let (range, wz) = weights;
     let weights: Vec<u8> = (0..c_out * g.c_in * kh * kw)
-        .map(|_| rng.below(256) as u8)
+        .map(|_| (range.start + rng.below(range.end - range.start)) as u8)
         .collect();
     let bias: Vec<f32> = (0..c_out).map(|i| i as f32 * 0.01 - 0.2).collect();
-    let (wz, ws) = (131, 0.0123);
+    let ws = 0.0123;
     let op = QuantConv::new(g.clone(), &weights, wz, ws, &bias, kernel).unwrap();
     let [oh, ow] = g.output().unwrap();
     let mut got = vec![0f32; c_out * oh * ow];
@@ -71,16 +73,20 @@ fn geometry(c_in: usize, h: usize, w: usize, k: usize, s: usize, p: usize) -> Ge
 }
 
 /// Stride 1 over whole chunks (rows read in place), stride 2 and a 1 × 1 (rows gathered), and
-/// channels that are not whole chunks, each on every kernel this CPU has.
+/// channels that are not whole chunks, each on every kernel this CPU has, with full-range
+/// weights, 7-bit ones (`reduce_range`) and ones of which one value in 130 lies out of the
+/// narrow kernel's reach (AVX2's narrow kernel for the last two).
 #[test]
 fn fused_convolutions_give_the_operators_values() {
-    for kernel in Kernel::here() {
-        case(geometry(64, 9, 7, 3, 1, 1), 32, kernel);
-        case(geometry(64, 9, 8, 3, 2, 1), 64, kernel);
-        case(geometry(128, 6, 5, 1, 2, 0), 32, kernel);
-        case(geometry(24, 5, 6, 3, 1, 1), 32, kernel);
-        case(geometry(64, 4, 4, 3, 1, 0), 48, kernel);
-        case(geometry(64, 4, 4, 3, 1, 0), 30, kernel);
+    for weights in [(0..256, 131), (0..128, 61), (60..190, 122)] {
+        for kernel in Kernel::here() {
+            case(geometry(64, 9, 7, 3, 1, 1), 32, kernel, weights.clone());
+            case(geometry(64, 9, 8, 3, 2, 1), 64, kernel, weights.clone());
+            case(geometry(128, 6, 5, 1, 2, 0), 32, kernel, weights.clone());
+            case(geometry(24, 5, 6, 3, 1, 1), 32, kernel, weights.clone());
+            case(geometry(64, 4, 4, 3, 1, 0), 48, kernel, weights.clone());
+            case(geometry(64, 4, 4, 3, 1, 0), 30, kernel, weights.clone());
+        }
     }
 }
 
