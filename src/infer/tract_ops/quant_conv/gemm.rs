@@ -8,6 +8,8 @@
 //! For a stride-1 convolution over an image stored as planes of four channels, that is the image
 //! itself (no patch matrix is built); the output comes out channel by channel, as NCHW wants.
 
+use std::ops::Range;
+
 /// Patch bytes in one chunk: one weight tile row, sixteen activation tile rows of four.
 pub const CHUNK: usize = 64;
 const TILE: usize = 16;
@@ -173,14 +175,18 @@ impl Kernel {
         kernels
     }
 
-    /// This kernel, or the portable loop where it cannot take `c_out` channels.
-    pub fn for_channels(self, c_out: usize) -> Self {
-        let rows = match self {
+    /// Output channels the kernel takes at a time.
+    pub fn rows(self) -> usize {
+        match self {
             Kernel::Amx => BLOCK,
             Kernel::Avx2 | Kernel::Avx2Narrow => avx2::ROWS,
             Kernel::Portable => 1,
-        };
-        if c_out.is_multiple_of(rows) {
+        }
+    }
+
+    /// This kernel, or the portable loop where it cannot take `c_out` channels.
+    pub fn for_channels(self, c_out: usize) -> Self {
+        if c_out.is_multiple_of(self.rows()) {
             self
         } else {
             Kernel::Portable
@@ -188,10 +194,17 @@ impl Kernel {
     }
 }
 
-/// `out[co * count + q] = Σ_k (w(co, k) - centre) · a(k, q)` for `q < count`, on the kernel
-/// `w` is packed for (for AMX and AVX2 `count` a multiple of [`BLOCK`]; `c_out` of [`BLOCK`]
-/// for AMX, of four for AVX2).
-pub fn multiply(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) -> Result<(), String> {
+/// `out[(co - channels.start) * count + q] = Σ_k (w(co, k) - centre) · a(k, q)` for `co` in
+/// `channels` and `q < count`, on the kernel `w` is packed for (for AMX and AVX2 `count` a
+/// multiple of [`BLOCK`]; `channels` whole blocks of [`Kernel::rows`]). Disjoint channel
+/// ranges may run side by side.
+pub fn multiply(
+    a: &Columns,
+    w: &PackedWeights,
+    channels: Range<usize>,
+    count: usize,
+    out: &mut [i32],
+) -> Result<(), String> {
     if a.koffs.len() != w.chunks {
         return Err(format!(
             "{} chunks of activations for {} of weights",
@@ -199,61 +212,64 @@ pub fn multiply(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) -
             w.chunks
         ));
     }
-    if !a.fits(count) || out.len() < count * w.c_out {
+    if !a.fits(count) || out.len() < count * channels.len() {
         return Err(format!("{count} pixels do not fit the buffers"));
     }
-    let refused = |name: &str| {
-        Err(format!(
-            "{name} cannot take {count} pixels × {} channels here",
+    let rows = w.kernel.rows();
+    let whole_rows = channels.start.is_multiple_of(rows) && channels.end.is_multiple_of(rows);
+    if channels.end > w.c_out || !whole_rows {
+        return Err(format!(
+            "channels {channels:?} of {} in blocks of {rows}",
             w.c_out
-        ))
-    };
+        ));
+    }
+    let refused = |name: &str| Err(format!("{name} cannot take {count} pixels here"));
     match w.kernel {
         Kernel::Amx => {
-            if !count.is_multiple_of(BLOCK) || !w.c_out.is_multiple_of(BLOCK) || !amx::available() {
+            if !count.is_multiple_of(BLOCK) || !amx::available() {
                 return refused("AMX");
             }
-            // Safety: AMX is available and permitted (checked above), every tile load lies
-            // inside `a.base` (`fits`) and `w.rows`, every store inside `out`.
-            unsafe { amx::multiply(a, w, count, out) };
+            // Safety: AMX is available and permitted (checked above), `channels` whole blocks
+            // inside `w`; every tile load lies inside `a.base` (`fits`) and `w.rows`, every
+            // store inside `out`.
+            unsafe { amx::multiply(a, w, channels, count, out) };
         }
         Kernel::Avx2 | Kernel::Avx2Narrow => {
-            let whole = count.is_multiple_of(BLOCK) && w.c_out.is_multiple_of(avx2::ROWS);
-            if !whole || !avx2::available() {
+            if !count.is_multiple_of(BLOCK) || !avx2::available() {
                 return refused("AVX2");
             }
-            // Safety: AVX2 is available, `count` and `c_out` are whole blocks, the weights are
-            // packed for the kernel (`new` chose it); every load lies inside `a.base` (`fits`),
-            // every store inside `out`.
+            // Safety: AVX2 is available, `count` and `channels` are whole blocks inside `w`,
+            // the weights are packed for the kernel (`new` chose it); every load lies inside
+            // `a.base` (`fits`), every store inside `out`.
             unsafe {
                 if w.kernel == Kernel::Avx2 {
-                    avx2::multiply(a, w, count, out)
+                    avx2::multiply(a, w, channels.clone(), count, out)
                 } else {
-                    avx2::multiply_narrow(a, w, count, out)
+                    avx2::multiply_narrow(a, w, channels.clone(), count, out)
                 }
             };
-            add_outliers(a, w, count, out);
+            add_outliers(a, w, channels, count, out);
         }
-        Kernel::Portable => portable(a, w, count, out),
+        Kernel::Portable => portable(a, w, channels, count, out),
     }
     Ok(())
 }
 
 /// What the narrow kernel's clamped weights left out, added to their channels' sums.
-fn add_outliers(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
-    for o in &w.outliers {
+fn add_outliers(a: &Columns, w: &PackedWeights, channels: Range<usize>, count: usize, out: &mut [i32]) {
+    for o in w.outliers.iter().filter(|o| channels.contains(&o.co)) {
         let (chunk, byte) = (o.k / CHUNK, o.k % CHUNK);
         let group = &a.base[a.koffs[chunk] + (byte / GROUP) * a.group_stride..][..count * GROUP];
-        let sums = &mut out[o.co * count..][..count];
+        let sums = &mut out[(o.co - channels.start) * count..][..count];
         for (sum, xs) in sums.iter_mut().zip(group.chunks_exact(GROUP)) {
             *sum = sum.wrapping_add(o.rest * i32::from(xs[byte % GROUP]));
         }
     }
 }
 
-fn portable(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
+fn portable(a: &Columns, w: &PackedWeights, channels: Range<usize>, count: usize, out: &mut [i32]) {
     let k_pad = w.row_len();
-    for (co, sums) in out.chunks_exact_mut(count).enumerate().take(w.c_out) {
+    for (co, sums) in channels.zip(out.chunks_exact_mut(count)) {
         sums.fill(0);
         let weights = &w.rows[co * k_pad..(co + 1) * k_pad];
         for (kc, &off) in a.koffs.iter().enumerate() {
@@ -282,6 +298,7 @@ fn portable(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
 mod amx {
     use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights, BLOCK, CHUNK, GROUP, TILE};
     use std::arch::asm;
+    use std::ops::Range;
 
     pub use crate::infer::cpu::amx_int8 as available;
 
@@ -290,9 +307,16 @@ mod amx {
     struct TileConfig([u8; 64]);
 
     /// # Safety
-    /// AMX must be [`available`]; `count` and `w.c_out` multiples of [`BLOCK`]; every chunk's
-    /// pixels inside `a.base`; `out` at least `count * w.c_out` long.
-    pub unsafe fn multiply(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
+    /// AMX must be [`available`]; `count` a multiple of [`BLOCK`], `channels` whole blocks of
+    /// it inside `w`; every chunk's pixels inside `a.base`; `out` at least `count *
+    /// channels.len()` long.
+    pub unsafe fn multiply(
+        a: &Columns,
+        w: &PackedWeights,
+        channels: Range<usize>,
+        count: usize,
+        out: &mut [i32],
+    ) {
         let mut config = TileConfig([0; 64]);
         config.0[0] = 1;
         for t in 0..8 {
@@ -303,7 +327,7 @@ mod amx {
         let out_stride = count * 4;
         unsafe {
             asm!("ldtilecfg [{}]", in(reg) config.0.as_ptr(), options(nostack, readonly));
-            for n0 in (0..w.c_out).step_by(BLOCK) {
+            for n0 in channels.clone().step_by(BLOCK) {
                 let w0 = w.rows.as_ptr().add(n0 * row_len);
                 let w1 = w0.add(TILE * row_len);
                 for q0 in (0..count).step_by(BLOCK) {
@@ -336,7 +360,7 @@ mod amx {
                             options(nostack, readonly),
                         );
                     }
-                    let o = out.as_mut_ptr().add(n0 * count + q0);
+                    let o = out.as_mut_ptr().add((n0 - channels.start) * count + q0);
                     asm!(
                         "tilestored [{o0} + {s}*1], tmm0",
                         "tilestored [{o1} + {s}*1], tmm1",
@@ -369,6 +393,7 @@ mod avx2 {
     use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights, CHUNK, GROUP};
     use std::arch::asm;
     use std::arch::x86_64::*;
+    use std::ops::Range;
 
     /// Output channels one block covers (the `asm!` names them).
     pub const ROWS: usize = 4;
@@ -380,14 +405,21 @@ mod avx2 {
     }
 
     /// # Safety
-    /// AVX2 must be [`available`]; `count` a multiple of [`PIXELS`] and `w.c_out` of [`ROWS`];
-    /// `w.wide` packed; every chunk's pixels inside `a.base`; `out` at least `count * w.c_out`.
+    /// AVX2 must be [`available`]; `count` a multiple of [`PIXELS`], `channels` whole blocks
+    /// of [`ROWS`] inside `w`; `w.wide` packed; every chunk's pixels inside `a.base`; `out` at
+    /// least `count * channels.len()`.
     #[target_feature(enable = "avx2")]
-    pub unsafe fn multiply(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
+    pub unsafe fn multiply(
+        a: &Columns,
+        w: &PackedWeights,
+        channels: Range<usize>,
+        count: usize,
+        out: &mut [i32],
+    ) {
         let row_len = w.row_len();
         for t0 in (0..count).step_by(PIXELS_IN_L2) {
             let t1 = (t0 + PIXELS_IN_L2).min(count);
-            for co in (0..w.c_out).step_by(ROWS) {
+            for co in channels.clone().step_by(ROWS) {
                 // Safety (all below): reads of `w.wide`'s rows `co..co + ROWS` and of each
                 // chunk's 32 bytes at pixel `q0`, stores of eight sums at `q0` of those rows:
                 // inside, by the caller's promise.
@@ -454,7 +486,12 @@ mod avx2 {
                             // Each pixel's two half sums side by side: added, back in order.
                             let sums =
                                 _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_hadd_epi32(acc[0], acc[1]));
-                            _mm256_storeu_si256(out.as_mut_ptr().add((co + r) * count + q0).cast(), sums);
+                            _mm256_storeu_si256(
+                                out.as_mut_ptr()
+                                    .add((co - channels.start + r) * count + q0)
+                                    .cast(),
+                                sums,
+                            );
                         }
                     }
                 }
@@ -467,13 +504,19 @@ mod avx2 {
     /// # Safety
     /// As [`multiply`], with `w.rows` packed instead of `w.wide`.
     #[target_feature(enable = "avx2")]
-    pub unsafe fn multiply_narrow(a: &Columns, w: &PackedWeights, count: usize, out: &mut [i32]) {
+    pub unsafe fn multiply_narrow(
+        a: &Columns,
+        w: &PackedWeights,
+        channels: Range<usize>,
+        count: usize,
+        out: &mut [i32],
+    ) {
         const NARROW_PIXELS: usize = 16;
         let row_len = w.row_len();
         let ones = _mm256_set1_epi16(1);
         for t0 in (0..count).step_by(PIXELS_IN_L2) {
             let t1 = (t0 + PIXELS_IN_L2).min(count);
-            for co in (0..w.c_out).step_by(ROWS) {
+            for co in channels.clone().step_by(ROWS) {
                 // Safety (all below): reads of `w.rows`' rows `co..co + ROWS` and of each
                 // chunk's 64 bytes at pixel `q0`, stores of sixteen sums at `q0` of those rows:
                 // inside, by the caller's promise.
@@ -545,7 +588,7 @@ mod avx2 {
                             );
                         }
                         for (r, halves) in acc.chunks_exact(2).enumerate() {
-                            let o = out.as_mut_ptr().add((co + r) * count + q0);
+                            let o = out.as_mut_ptr().add((co - channels.start + r) * count + q0);
                             _mm256_storeu_si256(o.cast(), halves[0]);
                             _mm256_storeu_si256(o.add(PIXELS).cast(), halves[1]);
                         }
@@ -559,6 +602,7 @@ mod avx2 {
 #[cfg(not(target_arch = "x86_64"))]
 mod avx2 {
     use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights};
+    use std::ops::Range;
 
     pub const ROWS: usize = 4;
 
@@ -566,11 +610,11 @@ mod avx2 {
         false
     }
 
-    pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: usize, _: &mut [i32]) {
+    pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: Range<usize>, _: usize, _: &mut [i32]) {
         unreachable!("AVX2 is x86-64 only and never reported available here")
     }
 
-    pub unsafe fn multiply_narrow(_: &Columns, _: &PackedWeights, _: usize, _: &mut [i32]) {
+    pub unsafe fn multiply_narrow(_: &Columns, _: &PackedWeights, _: Range<usize>, _: usize, _: &mut [i32]) {
         unreachable!("AVX2 is x86-64 only and never reported available here")
     }
 }
@@ -579,8 +623,9 @@ mod avx2 {
 mod amx {
     pub use crate::infer::cpu::amx_int8 as available;
     use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights};
+    use std::ops::Range;
 
-    pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: usize, _: &mut [i32]) {
+    pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: Range<usize>, _: usize, _: &mut [i32]) {
         unreachable!("AMX is x86-64 only and never reported available here")
     }
 }
@@ -658,8 +703,16 @@ mod tests {
                     })
                     .collect();
                 let mut out = vec![0; count * c_out];
-                multiply(&a, &w, count, &mut out).unwrap();
+                multiply(&a, &w, 0..c_out, count, &mut out).unwrap();
                 assert_eq!(out, expected, "{:?}", w.kernel);
+                // Two channel ranges, as two threads take them.
+                let half = c_out / 2;
+                let (first, second) = out.split_at_mut(half * count);
+                first.fill(0);
+                second.fill(0);
+                multiply(&a, &w, 0..half, count, first).unwrap();
+                multiply(&a, &w, half..c_out, count, second).unwrap();
+                assert_eq!(out, expected, "{:?} in halves", w.kernel);
             }
         }
     }
@@ -675,13 +728,22 @@ mod tests {
         };
         let mut out = vec![0; 32 * 32];
         // The last group row starts at 15 · 60 = 900: 25 pixels of 4 bytes fit, 26 do not.
-        assert!(multiply(&a, &w, 26, &mut out).is_err());
-        assert!(multiply(&a, &w, 25, &mut out).is_ok());
+        assert!(multiply(&a, &w, 0..32, 26, &mut out).is_err());
+        assert!(multiply(&a, &w, 0..32, 25, &mut out).is_ok());
         let a = Columns {
             base: &base,
             group_stride: 60,
             koffs: &[0, 64],
         };
-        assert!(multiply(&a, &w, 1, &mut out).is_err(), "chunk count");
+        assert!(multiply(&a, &w, 0..32, 1, &mut out).is_err(), "chunk count");
+        let a = Columns {
+            base: &base,
+            group_stride: 60,
+            koffs: &[0],
+        };
+        assert!(
+            multiply(&a, &w, 16..33, 1, &mut out).is_err(),
+            "channels past the weights"
+        );
     }
 }

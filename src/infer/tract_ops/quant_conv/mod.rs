@@ -13,6 +13,7 @@ pub(in crate::infer) use fuse::{fuse_dynamic_int8, register};
 use crate::infer::tract_ops::{convolve_images, image_facts};
 use gemm::{Columns, Kernel, PackedWeights, BLOCK, CHUNK, GROUP};
 use std::sync::Mutex;
+use tract_linalg::multithread::{current_tract_executor, Executor};
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 use tract_onnx::tract_core::{args_1, as_op, op_as_typed_op, op_out_of_plan};
@@ -309,10 +310,7 @@ impl QuantConv {
                 .iter()
                 .fold(0i32, |s, &t| s.wrapping_add(pixel_sums[first + t]));
         }
-        // One thread: two halves side by side on tract's pool ran 13.3 → 18.0 ms here (the
-        // two vCPUs may share one core's AMX unit; docs/PERFORMANCE.md).
-        gemm::multiply(&columns, &self.weights, l.count_padded, sums)
-            .map_err(|e| format_err!("QuantConv: {e}"))?;
+        self.multiply(&columns, sums)?;
         // Σ(x − xz)(w − wz) = Σx(w − c) + (c − wz)Σx − xz Σw + k xz wz, c the packing's centre.
         let (xz, wz) = (i32::from(zero), self.weight_zero);
         let centre = self.weights.centre;
@@ -328,6 +326,37 @@ impl QuantConv {
         };
         self.scale_out(&scaling, output);
         Ok(())
+    }
+
+    /// The integer product into `sums`, its output channels in two halves side by side where
+    /// tract runs on a pool of two or more (the gaze network's, when the start-up probe found
+    /// that it pays) — except on AMX: there two halves ran 13.3 → 18.0 ms (the two vCPUs
+    /// shared one core's tile unit; docs/PERFORMANCE.md).
+    fn multiply(&self, columns: &Columns, sums: &mut [i32]) -> TractResult<()> {
+        let w = &*self.weights;
+        let count = self.layout.count_padded;
+        let pool = match current_tract_executor() {
+            Executor::MultiThread(pool) if pool.current_num_threads() > 1 && w.kernel != Kernel::Amx => {
+                Some(pool)
+            }
+            _ => None,
+        };
+        let result = match pool {
+            Some(pool) => {
+                let rows = w.kernel.rows();
+                let half = (w.c_out / rows).div_ceil(2) * rows;
+                let (first, second) = sums.split_at_mut(half * count);
+                let (a, b) = pool.install(|| {
+                    rayon::join(
+                        || gemm::multiply(columns, w, 0..half, count, first),
+                        || gemm::multiply(columns, w, half..w.c_out, count, second),
+                    )
+                });
+                a.and(b)
+            }
+            None => gemm::multiply(columns, w, 0..w.c_out, count, sums),
+        };
+        result.map_err(|e| format_err!("QuantConv: {e}"))
     }
 
     /// The sums with the zero points' terms, scaled and biased, into `output`: a channel's

@@ -105,3 +105,18 @@ fn shapes_that_disagree_are_refused() {
     };
     assert!(QuantConv::new(too_small, &[0; 32 * 64 * 9], 0, 1.0, &bias, Kernel::Portable).is_none());
 }
+
+/// On a pool of two (the gaze network's when the probe says it pays), the product's halves
+/// side by side give the same values, channel counts that split unevenly included.
+#[test]
+fn the_product_split_over_a_pool_gives_the_same_values() {
+    use tract_linalg::multithread::{multithread_tract_scope, Executor};
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    multithread_tract_scope(Executor::MultiThread(Arc::new(pool)), || {
+        for kernel in Kernel::here() {
+            case(geometry(64, 9, 7, 3, 1, 1), 32, kernel, (60..190, 122));
+            case(geometry(64, 4, 4, 3, 1, 0), 48, kernel, (0..256, 131));
+            case(geometry(24, 5, 6, 3, 1, 1), 36, kernel, (0..128, 61));
+        }
+    });
+}
