@@ -172,6 +172,7 @@ fn the_mediapipe_networks_run_our_pools_and_prelus_on_tract() {
         let ops: Vec<String> = net.nodes().into_iter().map(|(_, op)| op).collect();
         let count = |op: &str| ops.iter().filter(|o| o.as_str() == op).count();
         assert!(count("MaxPool2x2") > 0, "{name}: {ops:?}");
+        assert!(count("Depthwise3x3") > 0, "{name}: {ops:?}");
         assert!(
             ops.iter().all(|o| !o.contains("MaxPool") || o == "MaxPool2x2"),
             "{name}: {ops:?}"

@@ -6,6 +6,7 @@
 //! fixtures stay those of the conversion; rten gets the graph as it is.
 
 mod bf16_conv;
+mod depthwise;
 mod max_pool;
 mod prelu;
 mod quant_conv;
@@ -21,6 +22,7 @@ pub(super) struct Swapped {
     pub pools: usize,
     pub row_pools: usize,
     pub prelus: usize,
+    pub depthwise: usize,
     pub bf16_convs: usize,
 }
 
@@ -30,6 +32,7 @@ pub(super) fn swap_ours(model: &mut TypedModel) -> TractResult<Swapped> {
         pools: max_pool::swap_max_pools(model)?,
         row_pools: max_pool::swap_row_pools(model)?,
         prelus: prelu::swap_prelus(model)?,
+        depthwise: depthwise::swap_depthwise(model)?,
         bf16_convs: bf16_conv::swap_bf16_convs(model)?,
     })
 }
