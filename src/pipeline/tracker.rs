@@ -164,13 +164,14 @@ const MIN_PARALLEL_MS: f64 = 10.0;
 /// The start-up probe: whether the gaze network runs clearly faster on `pool` than on one
 /// thread — by a fifth at least, for one thread leaves the other core to the next frame's
 /// perception ([`PipelineConfig::overlaps_frames`]): rten's ETH-XGaze gains 27 % on two, tract's
-/// with the AMX op ~10 % (only its f32 first conv splits), docs/PERFORMANCE.md. Medians of 7
-/// interleaved runs each, after a warm-up; decided once, logged. Networks under
+/// with the AMX op ~10 % (only its f32 first conv splits), tract's with the AVX2 op ~30 % (its
+/// product splits), docs/PERFORMANCE.md. Medians of 11 interleaved runs each (7 let a noisy
+/// host's stalls decide it either way on the AVX2 host), after a warm-up; decided once, logged. Networks under
 /// [`MIN_PARALLEL_MS`] stay on one thread whatever a back-to-back probe says: in the loop the
 /// pool's threads have gone to sleep between frames, and waking them costs more than a small
 /// network gains. A failing run says no: the same error then surfaces from the first frame.
 fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
-    const PAIRS: usize = 7;
+    const PAIRS: usize = 11;
     // Interleaved, so a stall of the (shared) machine hits both sides alike.
     let mut run = |pool: Option<&Pool>| -> Result<f64, InferError> {
         gaze.network_mut().use_pool(pool)?;
