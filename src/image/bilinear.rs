@@ -1,5 +1,5 @@
 //! Bilinear samples of an RGB image, sixteen at a time on AVX-512 (four gathers of the
-//! neighbours' bytes instead of twelve loads a sample): the ETH-XGaze crop's 50 000 samples
+//! neighbours' bytes instead of twelve loads a sample), eight at a time on AVX2: the ETH-XGaze crop's 50 000 samples
 //! took 1.2 ms a frame one by one, on the estimating worker (docs/PERFORMANCE.md). The lanes
 //! compute what [`RgbImage::sample_tap`] does, operation for operation, so the values are the
 //! same to the bit.
@@ -69,6 +69,12 @@ impl RgbImage {
         if std::arch::is_x86_feature_detected!("avx512f") && self.gathers_fit(taps) {
             // Safety: the CPU has AVX-512F, and every lane's four-byte reads lie inside the data.
             unsafe { lanes::sample(self, taps, out) };
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && self.gathers_fit(taps) {
+            // Safety: the CPU has AVX2, and every lane's four-byte reads lie inside the data.
+            unsafe { lanes::sample_avx2(self, taps, out) };
             return;
         }
         for (j, tap) in taps.iter().enumerate() {
@@ -144,6 +150,62 @@ mod lanes {
             }
         }
     }
+
+    /// The same in two halves of eight lanes (AVX2's gathers), for x86-64 without AVX-512.
+    ///
+    /// # Safety
+    /// AVX2 must be available, and `image.gathers_fit(taps)`.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn sample_avx2(image: &RgbImage, taps: &[Option<Tap>; LANES], out: &mut [[f32; LANES]; 3]) {
+        const HALF: usize = LANES / 2;
+        let (mut index, mut right, mut down) = ([0i32; LANES], [0i32; LANES], [0i32; LANES]);
+        let (mut fx, mut fy) = ([0f32; LANES], [0f32; LANES]);
+        let mut inside = [0i32; LANES];
+        for (j, tap) in taps.iter().enumerate() {
+            if let Some(t) = tap {
+                (index[j], right[j], down[j]) = (t.index as i32, t.right as i32, t.down as i32);
+                (fx[j], fy[j]) = (t.fx, t.fy);
+                inside[j] = -1;
+            }
+        }
+        let base = image.data.as_ptr();
+        let mut values = [[0f32; LANES]; 3];
+        // Safety (all below): vector arithmetic on locals (`lddqu` and masked stores: plain
+        // loads and stores carry precondition checks in our build); the gathers read four
+        // bytes at each inside lane's neighbour, inside the data (the caller's promise).
+        unsafe {
+            for h in (0..LANES).step_by(HALF) {
+                let load_i = |v: &[i32; LANES]| _mm256_lddqu_si256(v[h..].as_ptr().cast());
+                let load_f =
+                    |v: &[f32; LANES]| _mm256_castsi256_ps(_mm256_lddqu_si256(v[h..].as_ptr().cast()));
+                let (i, dx, dy, mask) = (load_i(&index), load_i(&right), load_i(&down), load_i(&inside));
+                let gather = |offsets: __m256i| {
+                    _mm256_mask_i32gather_epi32::<1>(_mm256_setzero_si256(), base.cast(), offsets, mask)
+                };
+                let a = gather(i);
+                let b = gather(_mm256_add_epi32(i, dx));
+                let c = gather(_mm256_add_epi32(i, dy));
+                let d = gather(_mm256_add_epi32(_mm256_add_epi32(i, dy), dx));
+                let (fx, fy) = (load_f(&fx), load_f(&fy));
+                let one = _mm256_set1_ps(1.0);
+                let (gx, gy) = (_mm256_sub_ps(one, fx), _mm256_sub_ps(one, fy));
+                let byte = _mm256_set1_epi32(0xFF);
+                for (k, row) in values.iter_mut().enumerate() {
+                    let channel = |v: __m256i| {
+                        let shifted = _mm256_srlv_epi32(v, _mm256_set1_epi32(8 * k as i32));
+                        _mm256_cvtepi32_ps(_mm256_and_si256(shifted, byte))
+                    };
+                    let top = _mm256_add_ps(_mm256_mul_ps(channel(a), gx), _mm256_mul_ps(channel(b), fx));
+                    let bottom = _mm256_add_ps(_mm256_mul_ps(channel(c), gx), _mm256_mul_ps(channel(d), fx));
+                    let value = _mm256_add_ps(_mm256_mul_ps(top, gy), _mm256_mul_ps(bottom, fy));
+                    // Outside lanes are 0, as one by one.
+                    let value = _mm256_and_ps(value, _mm256_castsi256_ps(mask));
+                    _mm256_maskstore_ps(row[h..].as_mut_ptr(), _mm256_set1_epi32(-1), value);
+                }
+            }
+        }
+        *out = values;
+    }
 }
 
 #[cfg(test)]
@@ -176,10 +238,24 @@ mod tests {
             let taps = points.map(|(x, y)| image.tap(x, y));
             let mut got = [[f32::NAN; LANES]; 3];
             image.sample_lanes(&taps, &mut got);
-            for (j, &(x, y)) in points.iter().enumerate() {
-                let rgb = image.sample_bilinear(x, y).unwrap_or([0.0; 3]);
-                for k in 0..3 {
-                    assert_eq!(got[k][j].to_bits(), rgb[k].to_bits(), "({x}, {y}) channel {k}");
+            let mut runs = vec![("best", got)];
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") && image.gathers_fit(&taps) {
+                let mut avx2 = [[f32::NAN; LANES]; 3];
+                // Safety: AVX2 is here and the gathers fit (checked).
+                unsafe { lanes::sample_avx2(&image, &taps, &mut avx2) };
+                runs.push(("avx2", avx2));
+            }
+            for (kernel, got) in &runs {
+                for (j, &(x, y)) in points.iter().enumerate() {
+                    let rgb = image.sample_bilinear(x, y).unwrap_or([0.0; 3]);
+                    for k in 0..3 {
+                        assert_eq!(
+                            got[k][j].to_bits(),
+                            rgb[k].to_bits(),
+                            "{kernel}: ({x}, {y}) channel {k}"
+                        );
+                    }
                 }
             }
         }

@@ -161,15 +161,21 @@ impl GazePipeline {
 /// Single-thread run time below which the gaze network is never split (see [`threads_pay`]).
 const MIN_PARALLEL_MS: f64 = 10.0;
 
-/// The start-up probe: whether the gaze network runs clearly faster on `pool` than on one
-/// thread — by a fifth at least, for one thread leaves the other core to the next frame's
-/// perception ([`PipelineConfig::overlaps_frames`]): rten's ETH-XGaze gains 27 % on two, tract's
-/// with the AMX op ~10 % (only its f32 first conv splits), tract's with the AVX2 op ~30 % (its
-/// product splits), docs/PERFORMANCE.md. Medians of 11 interleaved runs each (7 let a noisy
-/// host's stalls decide it either way on the AVX2 host), after a warm-up; decided once, logged. Networks under
-/// [`MIN_PARALLEL_MS`] stay on one thread whatever a back-to-back probe says: in the loop the
-/// pool's threads have gone to sleep between frames, and waking them costs more than a small
-/// network gains. A failing run says no: the same error then surfaces from the first frame.
+/// Single-thread run time from which any gain of the pool takes it (see [`threads_pay`]).
+const SLOW_NETWORK_MS: f64 = 25.0;
+
+/// The start-up probe: whether the gaze network runs faster on `pool` than on one thread —
+/// by a fifth at least, for one thread leaves the other core to the next frame's perception
+/// ([`PipelineConfig::overlaps_frames`]): rten's ETH-XGaze gains 27 % on two, tract's with the
+/// AMX op ~10 % (only its f32 first conv splits). A network of [`SLOW_NETWORK_MS`] or more on
+/// one thread takes the pool for any gain: it holds its worker for half a 20 Hz frame or more,
+/// so overlapped frames queue behind it (tract's ETH-XGaze with the AVX2 op: 32–46 ms on one
+/// thread, 30–34 on two — the host's single-core clock varies — and at 20 Hz p50 41 ms split
+/// against 71–97 ms overlapped; docs/PERFORMANCE.md). Medians of 11 interleaved runs each,
+/// after a warm-up; decided once, logged. Networks under [`MIN_PARALLEL_MS`] stay on one
+/// thread whatever a back-to-back probe says: in the loop the pool's threads have gone to
+/// sleep between frames, and waking them costs more than a small network gains. A failing run
+/// says no: the same error then surfaces from the first frame.
 fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
     const PAIRS: usize = 11;
     // Interleaved, so a stall of the (shared) machine hits both sides alike.
@@ -191,7 +197,8 @@ fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
         t.sort_by(f64::total_cmp);
         t[PAIRS / 2]
     });
-    let pays = probed.is_ok() && one >= MIN_PARALLEL_MS && many < one * 0.8;
+    let faster = many < one * 0.8 || (one >= SLOW_NETWORK_MS && many < one);
+    let pays = probed.is_ok() && one >= MIN_PARALLEL_MS && faster;
     tracing::info!(
         gaze = gaze.name(),
         one_thread_ms = one,
