@@ -134,7 +134,9 @@ impl Default for PipelineConfig {
             detector: "blazeface_full_192".into(),
             landmarks: "face_mesh_192".into(),
             // Dynamic int8 (ConvInteger, first conv f32): ≤ 0.92° from f32 on real faces; on
-            // tract with AMX tiles 2.6× rten, on rten elsewhere 1.3× its f32 (docs/PERFORMANCE.md).
+            // tract with AMX tiles 2.6× rten, on tract with AVX2 where x86-64 lacks VNNI (exact
+            // there, rten's not, and 1.6× as fast on one Zen 3 thread), on rten elsewhere
+            // (docs/PERFORMANCE.md).
             accurate_gaze: "ethxgaze_resnet18_dynint8".into(),
             light_gaze: "mpiigaze_resnet_preact".into(),
             primary: PrimaryRule::Nearest,
