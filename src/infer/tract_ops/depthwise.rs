@@ -6,12 +6,9 @@
 //! vectorise); at stride 2 the padded rows are first split into their even and odd columns, so
 //! the taps read contiguous values there too.
 
-use crate::infer::tract_ops::{convolve_images, image_facts};
 use std::sync::Mutex;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
-use tract_onnx::tract_core::ops::cnn::{Conv, KernelFormat};
-use tract_onnx::tract_core::ops::nn::DataFormat;
 use tract_onnx::tract_core::{args_1, as_op, op_as_typed_op, op_out_of_plan};
 
 /// Replaces by [`Depthwise3x3`] every convolution it covers. Returns how many.
@@ -23,59 +20,22 @@ pub(super) fn swap_depthwise(model: &mut TypedModel) -> TractResult<usize> {
 /// over a `[n, c, h, w]` image with one group per channel, constant `[c, 1, 3, 3]` weights and
 /// bias, no dilation, stride 1 or 2.
 fn depthwise(model: &TypedModel, node: &TypedNode) -> TractResult<Option<Depthwise3x3>> {
-    let Some(conv) = node.op_as::<Conv>() else {
+    let Some(conv) = super::const_conv(model, node)? else {
         return Ok(None);
     };
-    let spec = &conv.pool_spec;
-    let fact = model.outlet_fact(node.inputs[0])?;
-    let Some(shape) = fact.shape.as_concrete() else {
-        return Ok(None);
-    };
-    let (kernel, bias) = (
-        model.outlet_fact(node.inputs[1])?.konst.clone(),
-        model.outlet_fact(node.inputs[2])?.konst.clone(),
-    );
-    let (Some(kernel), Some(bias)) = (kernel, bias) else {
-        return Ok(None);
-    };
-    if fact.datum_type != f32::datum_type()
-        || conv.q_params.is_some()
-        || shape.len() != 4
-        || conv.group != shape[1]
-        || conv.output_channels() != shape[1]
-        || conv.kernel_fmt != KernelFormat::OIHW
-        || spec.data_format != DataFormat::NCHW
-        || spec.kernel_shape.as_slice() != [3, 3]
-        || spec.dilations().iter().any(|&d| d != 1)
-        || kernel.datum_type() != f32::datum_type()
-        || bias.datum_type() != f32::datum_type()
-    {
+    let [c, h, w] = conv.image;
+    let [sy, sx] = conv.strides;
+    if conv.group != c || conv.c_out != c || conv.kernel != [3, 3] || sy != sx {
         return Ok(None);
     }
-    let strides = spec.strides();
-    let dims = spec.computed_padding(&shape[2..]);
     let geometry = Geometry {
-        c: shape[1],
-        h: shape[2],
-        w: shape[3],
-        stride: strides[0],
-        pads: [
-            dims[0].pad_before,
-            dims[1].pad_before,
-            dims[0].pad_after,
-            dims[1].pad_after,
-        ],
+        c,
+        h,
+        w,
+        stride: sy,
+        pads: conv.pads,
     };
-    if strides[1] != geometry.stride {
-        return Ok(None);
-    }
-    let (kernel, bias) = (kernel.try_as_plain_ram()?, bias.try_as_plain_ram()?);
-    let bias = bias.as_slice::<f32>()?;
-    let bias: Vec<f32> = match bias.len() {
-        1 => vec![bias[0]; geometry.c],
-        _ => bias.to_vec(),
-    };
-    Ok(Depthwise3x3::new(geometry, kernel.as_slice::<f32>()?, &bias))
+    Ok(Depthwise3x3::new(geometry, &conv.weights, &conv.bias))
 }
 
 /// A depthwise convolution's shape: input `[c, h, w]`, the same stride both ways, pads `[top,
@@ -152,6 +112,12 @@ impl Depthwise3x3 {
             scratch: Arc::new(Mutex::new(vec![0.0; scratch])),
             geometry,
         })
+    }
+
+    /// The input `[c, h, w]` and output `[c, oh, ow]` of one image.
+    fn image_dims(&self) -> ([usize; 3], [usize; 3]) {
+        let (g, [oh, ow]) = (&self.geometry, self.out);
+        ([g.c, g.h, g.w], [g.c, oh, ow])
     }
 
     /// One `[c, h, w]` image into `[c, oh, ow]`.
@@ -324,47 +290,9 @@ unsafe fn avx2_row(rows: &[&[f32]; 9], taps: &[f32; 9], bias: f32, out: &mut [f3
     }
 }
 
-impl Op for Depthwise3x3 {
-    fn name(&self) -> StaticName {
-        "Depthwise3x3".into()
-    }
-
-    fn info(&self) -> TractResult<Vec<String>> {
-        Ok(vec![format!("{self:?}")])
-    }
-
-    op_as_typed_op!();
-}
-
-impl EvalOp for Depthwise3x3 {
-    op_out_of_plan!();
-
-    fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
-        let input = args_1!(inputs);
-        let g = &self.geometry;
-        let [oh, ow] = self.out;
-        // Safety: `convolve` writes every value of each image's output (every channel, row and
-        // column).
-        unsafe {
-            convolve_images(
-                "Depthwise3x3",
-                &input,
-                [g.c, g.h, g.w],
-                [g.c, oh, ow],
-                |image, result| self.convolve(image, result),
-            )
-        }
-    }
-}
-
-impl TypedOp for Depthwise3x3 {
-    fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
-        let [oh, ow] = self.out;
-        image_facts(inputs, [self.geometry.c, oh, ow])
-    }
-
-    as_op!();
-}
+// Safety: `convolve` writes every value of each image's output (every channel, row and
+// column).
+super::image_convolution_op!(Depthwise3x3, "Depthwise3x3");
 
 #[cfg(test)]
 mod tests {

@@ -56,6 +56,77 @@ fn swap_each<O: TypedOp>(
     Ok(swapped)
 }
 
+/// What an f32 NCHW convolution node of tract's declutter holds, when its weights (OIHW) and
+/// bias are constants and it has no dilation: where the convolution ops of ours start.
+struct ConstConv {
+    /// The input `[c, h, w]` (one image).
+    image: [usize; 3],
+    group: usize,
+    c_out: usize,
+    kernel: [usize; 2],
+    strides: [usize; 2],
+    /// `[top, left, bottom, right]`.
+    pads: [usize; 4],
+    weights: Vec<f32>,
+    /// One per output channel.
+    bias: Vec<f32>,
+}
+
+/// `node` as a [`ConstConv`], or `None` when it is not one.
+fn const_conv(model: &TypedModel, node: &TypedNode) -> TractResult<Option<ConstConv>> {
+    use tract_onnx::tract_core::ops::cnn::{Conv, KernelFormat};
+    use tract_onnx::tract_core::ops::nn::DataFormat;
+    let Some(conv) = node.op_as::<Conv>() else {
+        return Ok(None);
+    };
+    let spec = &conv.pool_spec;
+    let fact = model.outlet_fact(node.inputs[0])?;
+    let Some(shape) = fact.shape.as_concrete() else {
+        return Ok(None);
+    };
+    let (kernel, bias) = (
+        model.outlet_fact(node.inputs[1])?.konst.clone(),
+        model.outlet_fact(node.inputs[2])?.konst.clone(),
+    );
+    let (Some(kernel), Some(bias)) = (kernel, bias) else {
+        return Ok(None);
+    };
+    if fact.datum_type != f32::datum_type()
+        || conv.q_params.is_some()
+        || conv.kernel_fmt != KernelFormat::OIHW
+        || spec.data_format != DataFormat::NCHW
+        || shape.len() != 4
+        || spec.kernel_shape.len() != 2
+        || spec.dilations().iter().any(|&d| d != 1)
+        || kernel.datum_type() != f32::datum_type()
+        || bias.datum_type() != f32::datum_type()
+    {
+        return Ok(None);
+    }
+    let (strides, dims) = (spec.strides(), spec.computed_padding(&shape[2..]));
+    let c_out = conv.output_channels();
+    let bias = bias.try_as_plain_ram()?;
+    let bias = bias.as_slice::<f32>()?;
+    Ok(Some(ConstConv {
+        image: [shape[1], shape[2], shape[3]],
+        group: conv.group,
+        c_out,
+        kernel: [spec.kernel_shape[0], spec.kernel_shape[1]],
+        strides: [strides[0], strides[1]],
+        pads: [
+            dims[0].pad_before,
+            dims[1].pad_before,
+            dims[0].pad_after,
+            dims[1].pad_after,
+        ],
+        weights: kernel.try_as_plain_ram()?.as_slice::<f32>()?.to_vec(),
+        bias: match bias.len() {
+            1 => vec![bias[0]; c_out],
+            _ => bias.to_vec(),
+        },
+    }))
+}
+
 /// An NCHW f32 convolution of ours run image by image: the input checked against the `[c_in,
 /// h, w]` the op was built for, each image's `[c_out, oh, ow]` output written by `convolve`.
 ///
@@ -88,6 +159,50 @@ unsafe fn convolve_images(
     }
     Ok(tvec!(output.into_tvalue()))
 }
+
+/// tract's `Op`, `EvalOp` and `TypedOp` for an NCHW f32 convolution of ours run by
+/// [`convolve_images`]: `$op` has `image_dims(&self) -> ([c_in, h, w], [c_out, oh, ow])` and
+/// `convolve(&self, image, result) -> TractResult<()>`. The caller promises (a `// Safety:`
+/// comment at the invocation) that `convolve` writes every value of `result`.
+macro_rules! image_convolution_op {
+    ($op:ty, $name:literal) => {
+        impl Op for $op {
+            fn name(&self) -> StaticName {
+                $name.into()
+            }
+
+            fn info(&self) -> TractResult<Vec<String>> {
+                Ok(vec![format!("{self:?}")])
+            }
+
+            op_as_typed_op!();
+        }
+
+        impl EvalOp for $op {
+            op_out_of_plan!();
+
+            fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
+                let input = args_1!(inputs);
+                let (dims, out) = self.image_dims();
+                // Safety: the invocation's promise.
+                unsafe {
+                    $crate::infer::tract_ops::convolve_images($name, &input, dims, out, |image, result| {
+                        self.convolve(image, result)
+                    })
+                }
+            }
+        }
+
+        impl TypedOp for $op {
+            fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
+                $crate::infer::tract_ops::image_facts(inputs, self.image_dims().1)
+            }
+
+            as_op!();
+        }
+    };
+}
+use image_convolution_op;
 
 /// The output fact of [`convolve_images`]: the input's batch, `[c_out, oh, ow]`.
 fn image_facts(inputs: &[&TypedFact], [c_out, oh, ow]: [usize; 3]) -> TractResult<TVec<TypedFact>> {

@@ -13,13 +13,10 @@
 
 mod amx;
 
-use crate::infer::tract_ops::{convolve_images, image_facts};
 use amx::{Block, SplitWeights, TILE};
 use std::sync::Mutex;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
-use tract_onnx::tract_core::ops::cnn::{Conv, KernelFormat};
-use tract_onnx::tract_core::ops::nn::DataFormat;
 use tract_onnx::tract_core::{args_1, as_op, op_as_typed_op, op_out_of_plan};
 
 /// Replaces by [`Bf16Conv`] every convolution it covers, where this CPU has AMX-BF16 (elsewhere
@@ -35,57 +32,22 @@ pub(super) fn swap_bf16_convs(model: &mut TypedModel) -> TractResult<usize> {
 /// a `[n, c, h, w]` image with constant weights and bias, one group, no dilation, stride 2
 /// across, outputs in whole tiles (16 pixels a row, 32 pixels in all, 16 channels).
 fn bf16_conv(model: &TypedModel, node: &TypedNode) -> TractResult<Option<Bf16Conv>> {
-    let Some(conv) = node.op_as::<Conv>() else {
+    let Some(conv) = super::const_conv(model, node)? else {
         return Ok(None);
     };
-    let spec = &conv.pool_spec;
-    let fact = model.outlet_fact(node.inputs[0])?;
-    let Some(shape) = fact.shape.as_concrete() else {
-        return Ok(None);
-    };
-    let (kernel, bias) = (
-        model.outlet_fact(node.inputs[1])?.konst.clone(),
-        model.outlet_fact(node.inputs[2])?.konst.clone(),
-    );
-    let (Some(kernel), Some(bias)) = (kernel, bias) else {
-        return Ok(None);
-    };
-    if fact.datum_type != f32::datum_type()
-        || conv.q_params.is_some()
-        || conv.group != 1
-        || conv.kernel_fmt != KernelFormat::OIHW
-        || spec.data_format != DataFormat::NCHW
-        || shape.len() != 4
-        || spec.kernel_shape.len() != 2
-        || spec.dilations().iter().any(|&d| d != 1)
-        || kernel.datum_type() != f32::datum_type()
-        || bias.datum_type() != f32::datum_type()
-    {
+    if conv.group != 1 {
         return Ok(None);
     }
-    let strides = spec.strides();
-    let dims = spec.computed_padding(&shape[2..]);
+    let [c_in, h, w] = conv.image;
     let geometry = Geometry {
-        c_in: shape[1],
-        h: shape[2],
-        w: shape[3],
-        kernel: [spec.kernel_shape[0], spec.kernel_shape[1]],
-        strides: [strides[0], strides[1]],
-        pads: [
-            dims[0].pad_before,
-            dims[1].pad_before,
-            dims[0].pad_after,
-            dims[1].pad_after,
-        ],
+        c_in,
+        h,
+        w,
+        kernel: conv.kernel,
+        strides: conv.strides,
+        pads: conv.pads,
     };
-    let c_out = conv.output_channels();
-    let (kernel, bias) = (kernel.try_as_plain_ram()?, bias.try_as_plain_ram()?);
-    let bias = bias.as_slice::<f32>()?;
-    let bias: Vec<f32> = match bias.len() {
-        1 => vec![bias[0]; c_out],
-        _ => bias.to_vec(),
-    };
-    Ok(Bf16Conv::new(geometry, kernel.as_slice::<f32>()?, &bias))
+    Ok(Bf16Conv::new(geometry, &conv.weights, &conv.bias))
 }
 
 /// A convolution's shape: input `[c_in, h, w]`, kernel `kh × kw`, strides, pads `[top, left,
@@ -204,6 +166,12 @@ impl Bf16Conv {
         })
     }
 
+    /// The input `[c_in, h, w]` and output `[c_out, oh, ow]` of one image.
+    fn image_dims(&self) -> ([usize; 3], [usize; 3]) {
+        let (g, [oh, ow]) = (&self.geometry, self.out);
+        ([g.c_in, g.h, g.w], [self.weights.c_out, oh, ow])
+    }
+
     /// The convolution of one `[c_in, h, w]` image into `[c_out, out_h, out_w]`.
     fn convolve(&self, input: &[f32], output: &mut [f32]) -> TractResult<()> {
         let g = &self.geometry;
@@ -241,47 +209,9 @@ fn split_row(row: &[f32], high: &mut [u16], low: &mut [u16]) {
     }
 }
 
-impl Op for Bf16Conv {
-    fn name(&self) -> StaticName {
-        "Bf16Conv".into()
-    }
-
-    fn info(&self) -> TractResult<Vec<String>> {
-        Ok(vec![format!("{self:?}")])
-    }
-
-    op_as_typed_op!();
-}
-
-impl EvalOp for Bf16Conv {
-    op_out_of_plan!();
-
-    fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
-        let input = args_1!(inputs);
-        let g = &self.geometry;
-        let [oh, ow] = self.out;
-        // Safety: `convolve` stores every tile of each image's output (every channel and pixel:
-        // both are whole tiles).
-        unsafe {
-            convolve_images(
-                "Bf16Conv",
-                &input,
-                [g.c_in, g.h, g.w],
-                [self.weights.c_out, oh, ow],
-                |image, result| self.convolve(image, result),
-            )
-        }
-    }
-}
-
-impl TypedOp for Bf16Conv {
-    fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
-        let [oh, ow] = self.out;
-        image_facts(inputs, [self.weights.c_out, oh, ow])
-    }
-
-    as_op!();
-}
+// Safety: `convolve` stores every tile of each image's output (every channel and pixel: both
+// are whole tiles).
+super::image_convolution_op!(Bf16Conv, "Bf16Conv");
 
 #[cfg(test)]
 mod tests;

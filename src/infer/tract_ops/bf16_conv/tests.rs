@@ -1,5 +1,6 @@
 use super::*;
-use tract_onnx::tract_core::ops::cnn::{PaddingSpec, PoolSpec};
+use tract_onnx::tract_core::ops::cnn::{Conv, KernelFormat, PaddingSpec, PoolSpec};
+use tract_onnx::tract_core::ops::nn::DataFormat;
 
 /// A model of one f32 convolution over `[1, c_in, h, w]` with random weights and bias.
 fn conv_model(

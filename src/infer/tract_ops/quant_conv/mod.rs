@@ -10,7 +10,6 @@ mod gemm;
 
 pub(in crate::infer) use fuse::{fuse_dynamic_int8, register};
 
-use crate::infer::tract_ops::{convolve_images, image_facts};
 use gemm::{Columns, Kernel, PackedWeights, BLOCK, CHUNK, GROUP};
 use std::sync::Mutex;
 use tract_linalg::multithread::{current_tract_executor, Executor};
@@ -215,6 +214,12 @@ impl QuantConv {
             scratch: Arc::new(Mutex::new(scratch)),
             geometry,
         })
+    }
+
+    /// The input `[c_in, h, w]` and output `[c_out, oh, ow]` of one image.
+    fn image_dims(&self) -> ([usize; 3], [usize; 3]) {
+        let (g, [oh, ow]) = (&self.geometry, self.out);
+        ([g.c_in, g.h, g.w], [self.weights.c_out, oh, ow])
     }
 
     /// The convolution of one `[c_in, h, w]` image into `[c_out, out_h, out_w]`.
@@ -491,47 +496,9 @@ fn fill_nchw(g: &Geometry, input: &[f32], scale: f32, zero: u8, image: &mut [u8]
     }
 }
 
-impl Op for QuantConv {
-    fn name(&self) -> StaticName {
-        "QuantConv".into()
-    }
-
-    fn info(&self) -> TractResult<Vec<String>> {
-        Ok(vec![format!("{self:?}")])
-    }
-
-    op_as_typed_op!();
-}
-
-impl EvalOp for QuantConv {
-    op_out_of_plan!();
-
-    fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
-        let input = args_1!(inputs);
-        let g = &self.geometry;
-        let [oh, ow] = self.out;
-        // Safety: `convolve` writes every value of each image's output (every channel, row and
-        // column).
-        unsafe {
-            convolve_images(
-                "QuantConv",
-                &input,
-                [g.c_in, g.h, g.w],
-                [self.weights.c_out, oh, ow],
-                |image, result| self.convolve(image, result),
-            )
-        }
-    }
-}
-
-impl TypedOp for QuantConv {
-    fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
-        let [oh, ow] = self.out;
-        image_facts(inputs, [self.weights.c_out, oh, ow])
-    }
-
-    as_op!();
-}
+// Safety: `convolve` writes every value of each image's output (every channel, row and
+// column).
+super::image_convolution_op!(QuantConv, "QuantConv");
 
 #[cfg(test)]
 mod tests;
