@@ -404,6 +404,20 @@ mod avx2 {
         std::arch::is_x86_feature_detected!("avx2")
     }
 
+    /// Calls `block(co, q0)` for every block of [`ROWS`] channels × `pixels` pixels: the pixels
+    /// [`PIXELS_IN_L2`] at a time, every channel block over them, so their activations stay in L2.
+    #[inline(always)]
+    fn for_blocks(channels: Range<usize>, count: usize, pixels: usize, mut block: impl FnMut(usize, usize)) {
+        for t0 in (0..count).step_by(PIXELS_IN_L2) {
+            let t1 = (t0 + PIXELS_IN_L2).min(count);
+            for co in channels.clone().step_by(ROWS) {
+                for q0 in (t0..t1).step_by(pixels) {
+                    block(co, q0);
+                }
+            }
+        }
+    }
+
     /// # Safety
     /// AVX2 must be [`available`]; `count` a multiple of [`PIXELS`], `channels` whole blocks
     /// of [`ROWS`] inside `w`; `w.wide` packed; every chunk's pixels inside `a.base`; `out` at
@@ -417,86 +431,83 @@ mod avx2 {
         out: &mut [i32],
     ) {
         let row_len = w.row_len();
-        for t0 in (0..count).step_by(PIXELS_IN_L2) {
-            let t1 = (t0 + PIXELS_IN_L2).min(count);
-            for co in channels.clone().step_by(ROWS) {
-                // Safety (all below): reads of `w.wide`'s rows `co..co + ROWS` and of each
-                // chunk's 32 bytes at pixel `q0`, stores of eight sums at `q0` of those rows:
-                // inside, by the caller's promise.
-                unsafe {
-                    let weights = w.wide.as_ptr().add(co * row_len);
-                    for q0 in (t0..t1).step_by(PIXELS) {
-                        let mut acc = [_mm256_setzero_si256(); 2 * ROWS];
-                        for (kc, &off) in a.koffs.iter().enumerate() {
-                            let [a0, a1, a2, a3, a4, a5, a6, a7] = &mut acc;
-                            // `asm!` rather than intrinsics: our crate's debug assertions put a
-                            // bounds check in each intrinsic load (the loop ran at half speed).
-                            // A group: four pixels' four patch bytes each as 16-bit lanes, twice;
-                            // each channel's four weights broadcast; the pairs' sums added.
-                            asm!(
-                                "2:",
-                                "vpmovzxbw {x0}, [{px}]",
-                                "vpmovzxbw {x1}, [{px} + 16]",
-                                "vpbroadcastq {w}, [{pw}]",
-                                "vpmaddwd {t}, {x0}, {w}",
-                                "vpaddd {a0}, {a0}, {t}",
-                                "vpmaddwd {t}, {x1}, {w}",
-                                "vpaddd {a1}, {a1}, {t}",
-                                "vpbroadcastq {w}, [{pw} + {rs}]",
-                                "vpmaddwd {t}, {x0}, {w}",
-                                "vpaddd {a2}, {a2}, {t}",
-                                "vpmaddwd {t}, {x1}, {w}",
-                                "vpaddd {a3}, {a3}, {t}",
-                                "vpbroadcastq {w}, [{pw} + {rs} * 2]",
-                                "vpmaddwd {t}, {x0}, {w}",
-                                "vpaddd {a4}, {a4}, {t}",
-                                "vpmaddwd {t}, {x1}, {w}",
-                                "vpaddd {a5}, {a5}, {t}",
-                                "vpbroadcastq {w}, [{pw} + {rs3}]",
-                                "vpmaddwd {t}, {x0}, {w}",
-                                "vpaddd {a6}, {a6}, {t}",
-                                "vpmaddwd {t}, {x1}, {w}",
-                                "vpaddd {a7}, {a7}, {t}",
-                                "add {px}, {gs}",
-                                "add {pw}, 8",
-                                "dec {n}",
-                                "jnz 2b",
-                                px = inout(reg) a.base.as_ptr().add(off + q0 * GROUP) => _,
-                                pw = inout(reg) weights.add(kc * CHUNK) => _,
-                                n = inout(reg) CHUNK / GROUP => _,
-                                rs = in(reg) 2 * row_len,
-                                rs3 = in(reg) 6 * row_len,
-                                gs = in(reg) a.group_stride,
-                                x0 = out(ymm_reg) _,
-                                x1 = out(ymm_reg) _,
-                                w = out(ymm_reg) _,
-                                t = out(ymm_reg) _,
-                                a0 = inout(ymm_reg) *a0,
-                                a1 = inout(ymm_reg) *a1,
-                                a2 = inout(ymm_reg) *a2,
-                                a3 = inout(ymm_reg) *a3,
-                                a4 = inout(ymm_reg) *a4,
-                                a5 = inout(ymm_reg) *a5,
-                                a6 = inout(ymm_reg) *a6,
-                                a7 = inout(ymm_reg) *a7,
-                                options(nostack, readonly),
-                            );
-                        }
-                        for (r, acc) in acc.chunks_exact(2).enumerate() {
-                            // Each pixel's two half sums side by side: added, back in order.
-                            let sums =
-                                _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_hadd_epi32(acc[0], acc[1]));
-                            _mm256_storeu_si256(
-                                out.as_mut_ptr()
-                                    .add((co - channels.start + r) * count + q0)
-                                    .cast(),
-                                sums,
-                            );
-                        }
+        for_blocks(channels.clone(), count, PIXELS, |co, q0| {
+            // Safety (all below): reads of `w.wide`'s rows `co..co + ROWS` and of each
+            // chunk's 32 bytes at pixel `q0`, stores of eight sums at `q0` of those rows:
+            // inside, by the caller's promise.
+            unsafe {
+                let weights = w.wide.as_ptr().add(co * row_len);
+                {
+                    let mut acc = [_mm256_setzero_si256(); 2 * ROWS];
+                    for (kc, &off) in a.koffs.iter().enumerate() {
+                        let [a0, a1, a2, a3, a4, a5, a6, a7] = &mut acc;
+                        // `asm!` rather than intrinsics: our crate's debug assertions put a
+                        // bounds check in each intrinsic load (the loop ran at half speed).
+                        // A group: four pixels' four patch bytes each as 16-bit lanes, twice;
+                        // each channel's four weights broadcast; the pairs' sums added.
+                        asm!(
+                            "2:",
+                            "vpmovzxbw {x0}, [{px}]",
+                            "vpmovzxbw {x1}, [{px} + 16]",
+                            "vpbroadcastq {w}, [{pw}]",
+                            "vpmaddwd {t}, {x0}, {w}",
+                            "vpaddd {a0}, {a0}, {t}",
+                            "vpmaddwd {t}, {x1}, {w}",
+                            "vpaddd {a1}, {a1}, {t}",
+                            "vpbroadcastq {w}, [{pw} + {rs}]",
+                            "vpmaddwd {t}, {x0}, {w}",
+                            "vpaddd {a2}, {a2}, {t}",
+                            "vpmaddwd {t}, {x1}, {w}",
+                            "vpaddd {a3}, {a3}, {t}",
+                            "vpbroadcastq {w}, [{pw} + {rs} * 2]",
+                            "vpmaddwd {t}, {x0}, {w}",
+                            "vpaddd {a4}, {a4}, {t}",
+                            "vpmaddwd {t}, {x1}, {w}",
+                            "vpaddd {a5}, {a5}, {t}",
+                            "vpbroadcastq {w}, [{pw} + {rs3}]",
+                            "vpmaddwd {t}, {x0}, {w}",
+                            "vpaddd {a6}, {a6}, {t}",
+                            "vpmaddwd {t}, {x1}, {w}",
+                            "vpaddd {a7}, {a7}, {t}",
+                            "add {px}, {gs}",
+                            "add {pw}, 8",
+                            "dec {n}",
+                            "jnz 2b",
+                            px = inout(reg) a.base.as_ptr().add(off + q0 * GROUP) => _,
+                            pw = inout(reg) weights.add(kc * CHUNK) => _,
+                            n = inout(reg) CHUNK / GROUP => _,
+                            rs = in(reg) 2 * row_len,
+                            rs3 = in(reg) 6 * row_len,
+                            gs = in(reg) a.group_stride,
+                            x0 = out(ymm_reg) _,
+                            x1 = out(ymm_reg) _,
+                            w = out(ymm_reg) _,
+                            t = out(ymm_reg) _,
+                            a0 = inout(ymm_reg) *a0,
+                            a1 = inout(ymm_reg) *a1,
+                            a2 = inout(ymm_reg) *a2,
+                            a3 = inout(ymm_reg) *a3,
+                            a4 = inout(ymm_reg) *a4,
+                            a5 = inout(ymm_reg) *a5,
+                            a6 = inout(ymm_reg) *a6,
+                            a7 = inout(ymm_reg) *a7,
+                            options(nostack, readonly),
+                        );
+                    }
+                    for (r, acc) in acc.chunks_exact(2).enumerate() {
+                        // Each pixel's two half sums side by side: added, back in order.
+                        let sums =
+                            _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_hadd_epi32(acc[0], acc[1]));
+                        _mm256_storeu_si256(
+                            out.as_mut_ptr()
+                                .add((co - channels.start + r) * count + q0)
+                                .cast(),
+                            sums,
+                        );
                     }
                 }
             }
-        }
+        });
     }
 
     /// As [`multiply`], for weights packed narrow (`w.rows`, clamped to [`NARROW_REACH`]).
@@ -514,88 +525,85 @@ mod avx2 {
         const NARROW_PIXELS: usize = 16;
         let row_len = w.row_len();
         let ones = _mm256_set1_epi16(1);
-        for t0 in (0..count).step_by(PIXELS_IN_L2) {
-            let t1 = (t0 + PIXELS_IN_L2).min(count);
-            for co in channels.clone().step_by(ROWS) {
-                // Safety (all below): reads of `w.rows`' rows `co..co + ROWS` and of each
-                // chunk's 64 bytes at pixel `q0`, stores of sixteen sums at `q0` of those rows:
-                // inside, by the caller's promise.
-                unsafe {
-                    let weights = w.rows.as_ptr().add(co * row_len);
-                    for q0 in (t0..t1).step_by(NARROW_PIXELS) {
-                        let mut acc = [_mm256_setzero_si256(); 2 * ROWS];
-                        for (kc, &off) in a.koffs.iter().enumerate() {
-                            let [a0, a1, a2, a3, a4, a5, a6, a7] = &mut acc;
-                            // A group: sixteen pixels' four patch bytes, as two rows of eight;
-                            // each channel's four weights broadcast; the byte pairs' 16-bit
-                            // sums, then those pairs' sums in 32 bits, added per pixel.
-                            asm!(
-                                "2:",
-                                "vmovdqu {x0}, [{px}]",
-                                "vmovdqu {x1}, [{px} + 32]",
-                                "vpbroadcastd {w}, [{pw}]",
-                                "vpmaddubsw {t}, {x0}, {w}",
-                                "vpmaddwd {t}, {t}, {ones}",
-                                "vpaddd {a0}, {a0}, {t}",
-                                "vpmaddubsw {t}, {x1}, {w}",
-                                "vpmaddwd {t}, {t}, {ones}",
-                                "vpaddd {a1}, {a1}, {t}",
-                                "vpbroadcastd {w}, [{pw} + {rs}]",
-                                "vpmaddubsw {t}, {x0}, {w}",
-                                "vpmaddwd {t}, {t}, {ones}",
-                                "vpaddd {a2}, {a2}, {t}",
-                                "vpmaddubsw {t}, {x1}, {w}",
-                                "vpmaddwd {t}, {t}, {ones}",
-                                "vpaddd {a3}, {a3}, {t}",
-                                "vpbroadcastd {w}, [{pw} + {rs} * 2]",
-                                "vpmaddubsw {t}, {x0}, {w}",
-                                "vpmaddwd {t}, {t}, {ones}",
-                                "vpaddd {a4}, {a4}, {t}",
-                                "vpmaddubsw {t}, {x1}, {w}",
-                                "vpmaddwd {t}, {t}, {ones}",
-                                "vpaddd {a5}, {a5}, {t}",
-                                "vpbroadcastd {w}, [{pw} + {rs3}]",
-                                "vpmaddubsw {t}, {x0}, {w}",
-                                "vpmaddwd {t}, {t}, {ones}",
-                                "vpaddd {a6}, {a6}, {t}",
-                                "vpmaddubsw {t}, {x1}, {w}",
-                                "vpmaddwd {t}, {t}, {ones}",
-                                "vpaddd {a7}, {a7}, {t}",
-                                "add {px}, {gs}",
-                                "add {pw}, 4",
-                                "dec {n}",
-                                "jnz 2b",
-                                px = inout(reg) a.base.as_ptr().add(off + q0 * GROUP) => _,
-                                pw = inout(reg) weights.add(kc * CHUNK) => _,
-                                n = inout(reg) CHUNK / GROUP => _,
-                                rs = in(reg) row_len,
-                                rs3 = in(reg) 3 * row_len,
-                                gs = in(reg) a.group_stride,
-                                ones = in(ymm_reg) ones,
-                                x0 = out(ymm_reg) _,
-                                x1 = out(ymm_reg) _,
-                                w = out(ymm_reg) _,
-                                t = out(ymm_reg) _,
-                                a0 = inout(ymm_reg) *a0,
-                                a1 = inout(ymm_reg) *a1,
-                                a2 = inout(ymm_reg) *a2,
-                                a3 = inout(ymm_reg) *a3,
-                                a4 = inout(ymm_reg) *a4,
-                                a5 = inout(ymm_reg) *a5,
-                                a6 = inout(ymm_reg) *a6,
-                                a7 = inout(ymm_reg) *a7,
-                                options(nostack, readonly),
-                            );
-                        }
-                        for (r, halves) in acc.chunks_exact(2).enumerate() {
-                            let o = out.as_mut_ptr().add((co - channels.start + r) * count + q0);
-                            _mm256_storeu_si256(o.cast(), halves[0]);
-                            _mm256_storeu_si256(o.add(PIXELS).cast(), halves[1]);
-                        }
+        for_blocks(channels.clone(), count, NARROW_PIXELS, |co, q0| {
+            // Safety (all below): reads of `w.rows`' rows `co..co + ROWS` and of each
+            // chunk's 64 bytes at pixel `q0`, stores of sixteen sums at `q0` of those rows:
+            // inside, by the caller's promise.
+            unsafe {
+                let weights = w.rows.as_ptr().add(co * row_len);
+                {
+                    let mut acc = [_mm256_setzero_si256(); 2 * ROWS];
+                    for (kc, &off) in a.koffs.iter().enumerate() {
+                        let [a0, a1, a2, a3, a4, a5, a6, a7] = &mut acc;
+                        // A group: sixteen pixels' four patch bytes, as two rows of eight;
+                        // each channel's four weights broadcast; the byte pairs' 16-bit
+                        // sums, then those pairs' sums in 32 bits, added per pixel.
+                        asm!(
+                            "2:",
+                            "vmovdqu {x0}, [{px}]",
+                            "vmovdqu {x1}, [{px} + 32]",
+                            "vpbroadcastd {w}, [{pw}]",
+                            "vpmaddubsw {t}, {x0}, {w}",
+                            "vpmaddwd {t}, {t}, {ones}",
+                            "vpaddd {a0}, {a0}, {t}",
+                            "vpmaddubsw {t}, {x1}, {w}",
+                            "vpmaddwd {t}, {t}, {ones}",
+                            "vpaddd {a1}, {a1}, {t}",
+                            "vpbroadcastd {w}, [{pw} + {rs}]",
+                            "vpmaddubsw {t}, {x0}, {w}",
+                            "vpmaddwd {t}, {t}, {ones}",
+                            "vpaddd {a2}, {a2}, {t}",
+                            "vpmaddubsw {t}, {x1}, {w}",
+                            "vpmaddwd {t}, {t}, {ones}",
+                            "vpaddd {a3}, {a3}, {t}",
+                            "vpbroadcastd {w}, [{pw} + {rs} * 2]",
+                            "vpmaddubsw {t}, {x0}, {w}",
+                            "vpmaddwd {t}, {t}, {ones}",
+                            "vpaddd {a4}, {a4}, {t}",
+                            "vpmaddubsw {t}, {x1}, {w}",
+                            "vpmaddwd {t}, {t}, {ones}",
+                            "vpaddd {a5}, {a5}, {t}",
+                            "vpbroadcastd {w}, [{pw} + {rs3}]",
+                            "vpmaddubsw {t}, {x0}, {w}",
+                            "vpmaddwd {t}, {t}, {ones}",
+                            "vpaddd {a6}, {a6}, {t}",
+                            "vpmaddubsw {t}, {x1}, {w}",
+                            "vpmaddwd {t}, {t}, {ones}",
+                            "vpaddd {a7}, {a7}, {t}",
+                            "add {px}, {gs}",
+                            "add {pw}, 4",
+                            "dec {n}",
+                            "jnz 2b",
+                            px = inout(reg) a.base.as_ptr().add(off + q0 * GROUP) => _,
+                            pw = inout(reg) weights.add(kc * CHUNK) => _,
+                            n = inout(reg) CHUNK / GROUP => _,
+                            rs = in(reg) row_len,
+                            rs3 = in(reg) 3 * row_len,
+                            gs = in(reg) a.group_stride,
+                            ones = in(ymm_reg) ones,
+                            x0 = out(ymm_reg) _,
+                            x1 = out(ymm_reg) _,
+                            w = out(ymm_reg) _,
+                            t = out(ymm_reg) _,
+                            a0 = inout(ymm_reg) *a0,
+                            a1 = inout(ymm_reg) *a1,
+                            a2 = inout(ymm_reg) *a2,
+                            a3 = inout(ymm_reg) *a3,
+                            a4 = inout(ymm_reg) *a4,
+                            a5 = inout(ymm_reg) *a5,
+                            a6 = inout(ymm_reg) *a6,
+                            a7 = inout(ymm_reg) *a7,
+                            options(nostack, readonly),
+                        );
+                    }
+                    for (r, halves) in acc.chunks_exact(2).enumerate() {
+                        let o = out.as_mut_ptr().add((co - channels.start + r) * count + q0);
+                        _mm256_storeu_si256(o.cast(), halves[0]);
+                        _mm256_storeu_si256(o.add(PIXELS).cast(), halves[1]);
                     }
                 }
             }
-        }
+        });
     }
 }
 
