@@ -1,7 +1,8 @@
 //! A counting global allocator, so tests and `nico-gaze bench` can prove the loop's fixed-memory
 //! claim. Each thread charges its allocations to a scope: the pipeline's worker threads to
 //! [`Scope::Ours`], the inference engines' runs to [`Scope::Engine`] — tract's on the calling
-//! thread and its pool, rten's on its own pools' threads; both allocate per run, which is measured
+//! thread and its pool (split parts a pipeline worker steals run in that worker's scope, and
+//! allocate nothing after their first run), rten's on its own pools' threads; both allocate per run, which is measured
 //! and reported, not ours to remove — and every other thread (a test harness, a logger) to
 //! [`Scope::Unattributed`].
 

@@ -113,19 +113,20 @@ fn a_source_read_ahead_sends_what_frames_in_turn_send_and_reads_no_pair_too_many
     assert_eq!((stats.frames, stats.sent, stats.camera.delivered), (40, 40, 40));
 }
 
-/// Frames overlap when the gaze network leaves the other core free (one thread), unless the
-/// settings say otherwise either way.
+/// Frames overlap unless the gaze network splits over threads of its own (one thread, or the
+/// workers' own threads, leave the perceiving worker its core), unless the settings say
+/// otherwise either way.
 #[test]
-fn frames_overlap_when_the_gaze_network_runs_on_one_thread_unless_told() {
+fn frames_overlap_unless_the_gaze_network_has_threads_of_its_own_or_told() {
     let base = PipelineConfig::default();
-    assert!(base.overlaps_frames(1));
-    assert!(!base.overlaps_frames(2));
+    assert!(base.overlaps_frames(false));
+    assert!(!base.overlaps_frames(true));
     let told = |overlap| PipelineConfig {
         overlap_frames: Some(overlap),
         ..base.clone()
     };
-    assert!(told(true).overlaps_frames(2));
-    assert!(!told(false).overlaps_frames(1));
+    assert!(told(true).overlaps_frames(true));
+    assert!(!told(false).overlaps_frames(false));
 }
 
 #[test]

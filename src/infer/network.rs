@@ -12,6 +12,8 @@ pub struct Network {
     outputs: Vec<Vec<f32>>,
     /// Threads a run is split over now (1 unless [`Network::use_pool`] gave it a pool).
     threads: usize,
+    /// Whether those are the caller's threads ([`Network::pool_beside`]).
+    on_lent_pool: bool,
 }
 
 /// Boxed, both: each engine's state is a few hundred bytes of a different size, allocated once at load.
@@ -20,10 +22,14 @@ enum EngineNet {
     Rten(Box<RtenNet>),
 }
 
-/// Threads for one engine's runs, started once by [`Network::start_pool`]; clones share them.
+/// Threads for one engine's runs, started once by [`Network::start_pool`] or lent by the caller
+/// ([`Network::pool_beside`]); clones share them.
 #[derive(Clone)]
 pub struct Pool {
     threads: usize,
+    /// The caller's own threads, not the engine's: they take the network's split work only
+    /// when they have none of their own.
+    lent: bool,
     engine: EnginePool,
 }
 
@@ -36,6 +42,11 @@ enum EnginePool {
 impl Pool {
     pub fn threads(&self) -> usize {
         self.threads
+    }
+
+    /// Whether these are the caller's threads ([`Network::pool_beside`]).
+    pub fn lent(&self) -> bool {
+        self.lent
     }
 }
 
@@ -70,6 +81,7 @@ impl Network {
             net,
             outputs,
             threads: 1,
+            on_lent_pool: false,
         };
         if matches!(network.net, EngineNet::Rten(_)) {
             network.run()?;
@@ -118,7 +130,26 @@ impl Network {
             EngineNet::Tract(_) => EnginePool::Tract(super::tract_engine::pool(threads, &self.spec.name)?),
             EngineNet::Rten(_) => EnginePool::Rten(super::rten_engine::pool(threads)),
         };
-        Ok(Pool { threads, engine })
+        Ok(Pool {
+            threads,
+            lent: false,
+            engine,
+        })
+    }
+
+    /// A pool for this network beside the caller's `workers`: tract's runs split over those very
+    /// threads (rayon's work stealing: a worker busy with its own job takes the network's split
+    /// work only once it is done, so the caller's threads are never outnumbered); rten has a
+    /// pool type of its own, so it gets [`Network::start_pool`]'s.
+    pub fn pool_beside(&self, workers: &Arc<rayon::ThreadPool>) -> Result<Pool, InferError> {
+        match &self.net {
+            EngineNet::Tract(_) => Ok(Pool {
+                threads: workers.current_num_threads(),
+                lent: true,
+                engine: EnginePool::Tract(Arc::clone(workers)),
+            }),
+            EngineNet::Rten(_) => self.start_pool(workers.current_num_threads()),
+        }
     }
 
     /// Splits each run over `pool` from now on, or (`None`) runs it on one thread. A pool started
@@ -137,12 +168,18 @@ impl Network {
             }
         }
         self.threads = pool.map_or(1, Pool::threads);
+        self.on_lent_pool = pool.is_some_and(|p| p.lent);
         Ok(())
     }
 
     /// Threads each run is split over now.
     pub fn threads(&self) -> usize {
         self.threads
+    }
+
+    /// Whether those threads are the caller's ([`Network::pool_beside`]), not the engine's own.
+    pub fn on_lent_pool(&self) -> bool {
+        self.on_lent_pool
     }
 
     /// Runs the network once as [`Network::run`] does, adding each node's evaluation time (s) to

@@ -100,8 +100,8 @@ pub struct PipelineConfig {
     /// Worker threads: 2 runs the eyes in parallel on a 2-core board; 1 runs them in turn.
     pub workers: usize,
     /// Let the gaze network's engine (tract or rten, per its spec) split each run over `workers`
-    /// threads of a pool of its own (the eyes' stages are done by then, so both cores are free
-    /// for it), if a start-up probe finds that faster: not for the small MPIIGaze net.
+    /// threads — tract's over the workers themselves, rten's over a pool of its own — if a
+    /// start-up probe finds that faster: not for the small MPIIGaze net.
     pub parallel_gaze: bool,
     /// Skip the gaze network on frames whose normalised eye regions have not changed beyond
     /// sensor noise since the last frame it ran on, and recompose that run's answer with this
@@ -177,14 +177,15 @@ impl PipelineConfig {
         self.tracking && self.redetect_every > 0 && self.background_scan
     }
 
-    /// Whether the live loop overlaps consecutive frames, the gaze network running on
-    /// `gaze_threads`: as set, else when that network leaves the other core free (one thread).
-    /// Then the halves are alike (light: perception ~5 ms, estimation ~3 ms, 127 → 171 fps
-    /// unpaced; accurate on tract with AMX: ~8 and ~20 ms, 29 → 44 fps); a gaze network on both
-    /// cores (rten's ETH-XGaze without AMX) is only delayed by a perception beside it (20 Hz p50
-    /// 35 → 37 ms), docs/PERFORMANCE.md.
-    pub fn overlaps_frames(&self, gaze_threads: usize) -> bool {
-        self.overlap_frames.unwrap_or(gaze_threads <= 1)
+    /// Whether the live loop overlaps consecutive frames: as set, else unless the gaze network
+    /// splits its runs over threads of its own (`gaze_on_own_pool`: rten's ETH-XGaze without
+    /// AMX), which a perception beside it only delays (20 Hz p50 35 → 37 ms). On one thread the
+    /// halves are alike (light: perception ~5 ms, estimation ~3 ms, 127 → 171 fps unpaced); on
+    /// the workers' own threads (tract's, `Network::pool_beside`) the perceiving worker takes
+    /// the network's split work once its frame is perceived (accurate on AVX2: unpaced 26–33 →
+    /// 33–40 fps, 20 Hz p50 34–37 → 33–34 ms), docs/PERFORMANCE.md.
+    pub fn overlaps_frames(&self, gaze_on_own_pool: bool) -> bool {
+        self.overlap_frames.unwrap_or(!gaze_on_own_pool)
     }
 
     /// The defaults with `profile`: what a command starts from before a settings file or flags.

@@ -45,18 +45,21 @@ impl GazePipeline {
         let scout = scouts
             .map(|detectors| Scout::spawn(detectors, in_flight.clone()))
             .transpose()?;
-        let workers = rayon::ThreadPoolBuilder::new()
-            .num_threads(config.workers.max(1))
-            .thread_name(|i| format!("nico-gaze-eye-{i}"))
-            .start_handler(|_| crate::alloc_count::set_thread_scope(crate::alloc_count::Scope::Ours))
-            .build()
-            .map_err(std::io::Error::other)?;
+        let workers = std::sync::Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(config.workers.max(1))
+                .thread_name(|i| format!("nico-gaze-eye-{i}"))
+                .start_handler(|_| crate::alloc_count::set_thread_scope(crate::alloc_count::Scope::Ours))
+                .build()
+                .map_err(std::io::Error::other)?,
+        );
         if config.parallel_gaze && config.workers > 1 {
-            // The gaze network's engine (tract or rten) gets a pool of its own, charged to the
-            // engine by the counting allocator, if splitting pays; else it keeps one thread.
+            // The gaze network splits over the workers (tract) or a pool of its engine's (rten,
+            // its threads charged to the engine by the counting allocator) if that pays; else
+            // it keeps one thread.
             let pool = gaze
-                .network_mut()
-                .start_pool(config.workers)
+                .network()
+                .pool_beside(&workers)
                 .map_err(std::io::Error::other)?;
             let pays = threads_pay(&mut gaze, &pool);
             gaze.network_mut()
@@ -68,7 +71,7 @@ impl GazePipeline {
             front: Perceiver::new(config.clone(), calib.rig.clone(), views, scout),
             back: Estimator::new(config.clone(), calib, gaze, face_model),
             config,
-            workers: std::sync::Arc::new(workers),
+            workers,
             in_flight,
         })
     }
@@ -99,9 +102,11 @@ impl GazePipeline {
     }
 
     /// Whether the live loop overlaps consecutive frames ([`PipelineConfig::overlaps_frames`]
-    /// for this gaze network's threads).
+    /// for where this gaze network's threads come from).
     pub fn overlaps_frames(&self) -> bool {
-        self.config.overlaps_frames(self.gaze_threads())
+        let network = self.back.gaze().network();
+        self.config
+            .overlaps_frames(network.threads() > 1 && !network.on_lent_pool())
     }
 
     /// Head pose (face model → left camera) of the last frame that got one; `None` after
@@ -164,18 +169,20 @@ const MIN_PARALLEL_MS: f64 = 10.0;
 /// Single-thread run time from which any gain of the pool takes it (see [`threads_pay`]).
 const SLOW_NETWORK_MS: f64 = 25.0;
 
-/// The start-up probe: whether the gaze network runs faster on `pool` than on one thread —
-/// by a fifth at least, for one thread leaves the other core to the next frame's perception
-/// ([`PipelineConfig::overlaps_frames`]): rten's ETH-XGaze gains 27 % on two, tract's with the
-/// AMX op ~10 % (only its f32 first conv splits). A network of [`SLOW_NETWORK_MS`] or more on
-/// one thread takes the pool for any gain: it holds its worker for half a 20 Hz frame or more,
-/// so overlapped frames queue behind it (tract's ETH-XGaze with the AVX2 op: 32–46 ms on one
-/// thread, 30–34 on two — the host's single-core clock varies — and at 20 Hz p50 41 ms split
-/// against 71–97 ms overlapped; docs/PERFORMANCE.md). Medians of 11 interleaved runs each,
-/// after a warm-up; decided once, logged. Networks under [`MIN_PARALLEL_MS`] stay on one
-/// thread whatever a back-to-back probe says: in the loop the pool's threads have gone to
-/// sleep between frames, and waking them costs more than a small network gains. A failing run
-/// says no: the same error then surfaces from the first frame.
+/// The start-up probe: whether the gaze network runs faster on `pool` than on one thread.
+/// On the workers' own threads (tract's, `Network::pool_beside`) any gain takes it: the split
+/// parts wait for a worker that has nothing else to do, so the next frame's perception keeps
+/// its core. On a pool of its own (rten's) it must be faster by a fifth at least, for one
+/// thread leaves the other core to the next frame's perception
+/// ([`PipelineConfig::overlaps_frames`]): rten's ETH-XGaze gains 27 % on two. A network of
+/// [`SLOW_NETWORK_MS`] or more on one thread takes any pool for any gain: it holds its worker
+/// for half a 20 Hz frame or more, so overlapped frames queue behind it (tract's ETH-XGaze
+/// with the AVX2 op on a pool of its own: at 20 Hz p50 41 ms split against 71–97 ms on one
+/// thread overlapped; docs/PERFORMANCE.md). Medians of 11 interleaved runs each, after a
+/// warm-up; decided once, logged. Networks under [`MIN_PARALLEL_MS`] stay on one thread
+/// whatever a back-to-back probe says: in the loop the pool's threads have gone to sleep
+/// between frames, and waking them costs more than a small network gains. A failing run says
+/// no: the same error then surfaces from the first frame.
 fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
     const PAIRS: usize = 11;
     // Interleaved, so a stall of the (shared) machine hits both sides alike.
@@ -197,7 +204,7 @@ fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
         t.sort_by(f64::total_cmp);
         t[PAIRS / 2]
     });
-    let faster = many < one * 0.8 || (one >= SLOW_NETWORK_MS && many < one);
+    let faster = many < one * 0.8 || ((pool.lent() || one >= SLOW_NETWORK_MS) && many < one);
     let pays = probed.is_ok() && one >= MIN_PARALLEL_MS && faster;
     tracing::info!(
         gaze = gaze.name(),
