@@ -169,20 +169,20 @@ const MIN_PARALLEL_MS: f64 = 10.0;
 /// Single-thread run time from which any gain of the pool takes it (see [`threads_pay`]).
 const SLOW_NETWORK_MS: f64 = 25.0;
 
-/// The start-up probe: whether the gaze network runs faster on `pool` than on one thread.
-/// On the workers' own threads (tract's, `Network::pool_beside`) any gain takes it: the split
-/// parts wait for a worker that has nothing else to do, so the next frame's perception keeps
-/// its core. On a pool of its own (rten's) it must be faster by a fifth at least, for one
-/// thread leaves the other core to the next frame's perception
-/// ([`PipelineConfig::overlaps_frames`]): rten's ETH-XGaze gains 27 % on two. A network of
-/// [`SLOW_NETWORK_MS`] or more on one thread takes any pool for any gain: it holds its worker
-/// for half a 20 Hz frame or more, so overlapped frames queue behind it (tract's ETH-XGaze
-/// with the AVX2 op on a pool of its own: at 20 Hz p50 41 ms split against 71–97 ms on one
-/// thread overlapped; docs/PERFORMANCE.md). Medians of 11 interleaved runs each, after a
-/// warm-up; decided once, logged. Networks under [`MIN_PARALLEL_MS`] stay on one thread
-/// whatever a back-to-back probe says: in the loop the pool's threads have gone to sleep
-/// between frames, and waking them costs more than a small network gains. A failing run says
-/// no: the same error then surfaces from the first frame.
+/// The start-up probe: whether the gaze network should split its runs over `pool`. On the
+/// workers' own threads (tract's, `Network::pool_beside`) it does whenever it is not small: the
+/// split parts wait for a worker that has nothing else to do, so the next frame's perception
+/// keeps its core, and a back-to-back comparison there only measures the host's noise (it said
+/// one thread in 2 of 12 runs, and then at 20 Hz p50 went 38 → 91 ms: one thread overlapped
+/// behind a 46 ms network). On a pool of its own (rten's) it must be faster by a fifth at
+/// least, for one thread leaves the other core to the next frame's perception
+/// ([`PipelineConfig::overlaps_frames`]): rten's ETH-XGaze gains 27 % on two; a network of
+/// [`SLOW_NETWORK_MS`] or more on one thread takes it for any gain, for it holds its worker
+/// for half a 20 Hz frame or more and overlapped frames would queue behind it. Medians of 11
+/// interleaved runs each, after a warm-up; decided once, logged. Networks under
+/// [`MIN_PARALLEL_MS`] stay on one thread whatever a back-to-back probe says: in the loop the
+/// pool's threads have gone to sleep between frames, and waking them costs more than a small
+/// network gains. A failing run says no: the same error then surfaces from the first frame.
 fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
     const PAIRS: usize = 11;
     // Interleaved, so a stall of the (shared) machine hits both sides alike.
@@ -204,7 +204,7 @@ fn threads_pay(gaze: &mut GazeEstimator, pool: &Pool) -> bool {
         t.sort_by(f64::total_cmp);
         t[PAIRS / 2]
     });
-    let faster = many < one * 0.8 || ((pool.lent() || one >= SLOW_NETWORK_MS) && many < one);
+    let faster = pool.lent() || many < one * 0.8 || (one >= SLOW_NETWORK_MS && many < one);
     let pays = probed.is_ok() && one >= MIN_PARALLEL_MS && faster;
     tracing::info!(
         gaze = gaze.name(),

@@ -11,6 +11,7 @@ mod gemm;
 pub(in crate::infer) use fuse::{fuse_dynamic_int8, register};
 
 use gemm::{Columns, Kernel, PackedWeights, BLOCK, CHUNK, GROUP};
+use rayon::ThreadPool;
 use std::sync::Mutex;
 use tract_linalg::multithread::{current_tract_executor, Executor};
 use tract_onnx::prelude::*;
@@ -54,6 +55,19 @@ impl Geometry {
     fn direct(&self) -> bool {
         self.strides == [1, 1] && self.c_in.is_multiple_of(CHUNK)
     }
+
+    /// Pixels in one plane of four channels: the padded image, and slack for a direct product's
+    /// last block, which reads up to `BLOCK + kw` pixels past it.
+    fn plane_pixels(&self) -> usize {
+        let [hp, wp] = self.padded();
+        hp * wp + BLOCK + self.kernel[1]
+    }
+
+    /// Whole groups of four channels: the image is stored as planes of four (a gathered patch
+    /// then takes a pixel's four bytes at once), else NCHW.
+    fn in_planes(&self) -> bool {
+        self.c_in.is_multiple_of(GROUP)
+    }
 }
 
 /// The fused op, weights packed and buffers sized at load.
@@ -92,14 +106,17 @@ struct Layout {
 
 #[derive(Default)]
 struct Scratch {
+    /// Two halves, one for each side of the split fill.
     row_buffers: Vec<u8>,
-    /// The quantised input, padded at the zero point: direct, planes of four channels
-    /// (`[c / 4][pixel][4]`, each plane with slack for the last block); gathered, NCHW.
+    /// The quantised input, padded at the zero point: planes of four channels
+    /// (`[c / 4][pixel][4]`, each plane with slack for a direct product's last block), or NCHW
+    /// where the channels are not whole groups of four.
     image: Vec<u8>,
     /// Gathered patches, `[k / 4][pixel][4]`.
     patches: Vec<u8>,
     /// `[c_out][count_padded]`.
     sums: Vec<i32>,
+    /// Σ raw input over each padded pixel's channels, in two halves (each half's channels).
     pixel_sums: Vec<i32>,
     column_terms: Vec<i32>,
 }
@@ -158,8 +175,7 @@ impl QuantConv {
         let columns = if direct { wp } else { ow };
         let count = oh * columns;
         let count_padded = count.div_ceil(BLOCK) * BLOCK;
-        // A direct plane's last block reads up to `BLOCK + kw` pixels past the padded image.
-        let plane = hp * wp + BLOCK + kw;
+        let plane = geometry.plane_pixels();
         let (group_stride, koffs) = if direct {
             let per_tap = c / CHUNK;
             let koffs = (0..packed.chunks)
@@ -180,8 +196,8 @@ impl QuantConv {
             .flat_map(|oy| (0..ow).map(move |ox| (oy * columns + ox, oy * sy * wp + ox * sx)))
             .collect();
         let scratch = Scratch {
-            row_buffers: vec![0; GROUP * geometry.w],
-            image: if direct {
+            row_buffers: vec![0; 2 * GROUP * geometry.w],
+            image: if geometry.in_planes() {
                 vec![0; c * plane]
             } else {
                 vec![0; c * hp * wp]
@@ -192,7 +208,7 @@ impl QuantConv {
                 vec![0; packed.chunks * CHUNK * count_padded]
             },
             sums: vec![0; count_padded * c_out],
-            pixel_sums: vec![0; hp * wp],
+            pixel_sums: vec![0; 2 * hp * wp],
             column_terms: vec![0; count],
         };
         Some(Self {
@@ -268,32 +284,74 @@ impl QuantConv {
             pixel_sums,
             column_terms,
         } = &mut *scratch;
-        let (scale, zero) = quantisation(input);
-        let c = g.c_in;
-        // The activations, and Σ raw input over each input pixel's channels (for the zero points).
-        pixel_sums.fill(0);
-        let add_plane = |sums: &mut [i32], values: &[u8], step: usize| {
-            for (sum, pixel) in sums.iter_mut().zip(values.chunks_exact(step)) {
-                *sum = sum.wrapping_add(pixel.iter().fold(0i32, |s, &v| s.wrapping_add(i32::from(v))));
-            }
+        let pool = match current_tract_executor() {
+            Executor::MultiThread(pool) if pool.current_num_threads() > 1 => Some(pool),
+            _ => None,
         };
-        let columns = if g.direct() {
-            fill_planes(g, input, scale, zero, row_buffers, image);
-            let plane = image.len() / (c / GROUP);
-            for group in image.chunks_exact(plane) {
-                add_plane(pixel_sums, group, GROUP);
-            }
-            Columns {
-                base: image,
-                group_stride: l.group_stride,
-                koffs: &l.koffs,
-            }
+        let pool = pool.as_deref();
+        let (scale, zero) = quantisation(input);
+        // The activations, and Σ raw input over each input pixel's channels (for the zero
+        // points), each half of the channels on its own side.
+        let half_sums = pixel_sums.len() / 2;
+        let (sums_a, sums_b) = pixel_sums.split_at_mut(half_sums);
+        if g.in_planes() {
+            let groups = g.c_in / GROUP;
+            let (half, plane) = (groups / 2, image.len() / groups);
+            let (image_a, image_b) = image.split_at_mut(half * plane);
+            let (rows_a, rows_b) = row_buffers.split_at_mut(GROUP * g.w);
+            let quantised = Quantised { input, scale, zero };
+            side_by_side(
+                pool,
+                || fill_planes(g, &quantised, 0, image_a, rows_a, sums_a),
+                || fill_planes(g, &quantised, half, image_b, rows_b, sums_b),
+            );
         } else {
-            fill_nchw(g, input, scale, zero, image);
-            let plane = pixel_sums.len();
-            for source in image.chunks_exact(plane) {
-                add_plane(pixel_sums, source, 1);
-            }
+            fill_nchw(g, input, scale, zero, image, sums_a);
+            sums_b.fill(0);
+        }
+        for (a, &b) in sums_a.iter_mut().zip(&*sums_b) {
+            *a = a.wrapping_add(b);
+        }
+        let pixel_sums = &*sums_a;
+        for &(q, first) in &l.pixels {
+            column_terms[q] = l
+                .taps
+                .iter()
+                .fold(0i32, |s, &t| s.wrapping_add(pixel_sums[first + t]));
+        }
+        let base = if g.direct() {
+            &image[..]
+        } else {
+            self.gather(pool, image, patches);
+            &patches[..]
+        };
+        let columns = Columns {
+            base,
+            group_stride: l.group_stride,
+            koffs: &l.koffs,
+        };
+        // Σ(x − xz)(w − wz) = Σx(w − c) + (c − wz)Σx − xz Σw + k xz wz, c the packing's centre.
+        let (xz, wz) = (i32::from(zero), self.weight_zero);
+        let centre = self.weights.centre;
+        let k_term = (g.patch_len() as i32).wrapping_mul(xz).wrapping_mul(wz);
+        for &(q, _) in &l.pixels {
+            column_terms[q] = column_terms[q].wrapping_mul(centre - wz).wrapping_add(k_term);
+        }
+        let scaling = Scaling {
+            column_terms,
+            out_scale: scale * self.weight_scale,
+            xz,
+        };
+        self.multiply_out(pool, &columns, sums, &scaling, output)
+    }
+
+    /// Each output pixel's patch into `patches` (`[k / 4][pixel][4]`), from the image's planes
+    /// four bytes at a time, in two halves of the patch side by side on `pool`; from an NCHW
+    /// image byte by byte.
+    fn gather(&self, pool: Option<&ThreadPool>, image: &[u8], patches: &mut [u8]) {
+        let (g, l) = (&self.geometry, &self.layout);
+        if !g.in_planes() {
+            let (c, plane) = (g.c_in, image.len() / g.c_in);
             for (t, &tap) in l.taps.iter().enumerate() {
                 for (ch, source) in image.chunks_exact(plane).enumerate() {
                     let k = t * c + ch;
@@ -303,80 +361,77 @@ impl QuantConv {
                     }
                 }
             }
-            Columns {
-                base: patches,
-                group_stride: l.group_stride,
-                koffs: &l.koffs,
+            return;
+        }
+        let per_tap = g.c_in / GROUP;
+        let plane = image.len() / per_tap;
+        let groups = l.taps.len() * per_tap;
+        let gather = |first_group: usize, part: &mut [u8]| {
+            for (kg, group) in (first_group..groups).zip(part.chunks_exact_mut(l.group_stride)) {
+                let (tap, source) = (l.taps[kg / per_tap], &image[(kg % per_tap) * plane..][..plane]);
+                for (x, &(_, first)) in group[..l.count * GROUP].chunks_exact_mut(GROUP).zip(&l.pixels) {
+                    x.copy_from_slice(&source[(first + tap) * GROUP..][..GROUP]);
+                }
             }
         };
-        for &(q, first) in &l.pixels {
-            column_terms[q] = l
-                .taps
-                .iter()
-                .fold(0i32, |s, &t| s.wrapping_add(pixel_sums[first + t]));
-        }
-        self.multiply(&columns, sums)?;
-        // Σ(x − xz)(w − wz) = Σx(w − c) + (c − wz)Σx − xz Σw + k xz wz, c the packing's centre.
-        let (xz, wz) = (i32::from(zero), self.weight_zero);
-        let centre = self.weights.centre;
-        let k_term = (g.patch_len() as i32).wrapping_mul(xz).wrapping_mul(wz);
-        for &(q, _) in &l.pixels {
-            column_terms[q] = column_terms[q].wrapping_mul(centre - wz).wrapping_add(k_term);
-        }
-        let scaling = Scaling {
-            sums,
-            column_terms,
-            out_scale: scale * self.weight_scale,
-            xz,
-        };
-        self.scale_out(&scaling, output);
-        Ok(())
+        let half = groups / 2;
+        let (a, b) = patches.split_at_mut(half * l.group_stride);
+        side_by_side(pool, || gather(0, a), || gather(half, b));
     }
 
-    /// The integer product into `sums`, its output channels in two halves side by side where
-    /// tract runs on a pool of two or more (the gaze network's, when the start-up probe found
-    /// that it pays) — except on AMX: there two halves ran 13.3 → 18.0 ms (the two vCPUs
-    /// shared one core's tile unit; docs/PERFORMANCE.md).
-    fn multiply(&self, columns: &Columns, sums: &mut [i32]) -> TractResult<()> {
+    /// The integer product into `sums` and from it `output`, its output channels in two halves
+    /// side by side where tract runs on a pool of two or more (the gaze network's, when the
+    /// start-up probe found that it pays) — except AMX's product: there two halves ran 13.3 →
+    /// 18.0 ms (the two vCPUs shared one core's tile unit; docs/PERFORMANCE.md).
+    fn multiply_out(
+        &self,
+        pool: Option<&ThreadPool>,
+        columns: &Columns,
+        sums: &mut [i32],
+        scaling: &Scaling,
+        output: &mut [f32],
+    ) -> TractResult<()> {
         let w = &*self.weights;
         let count = self.layout.count_padded;
-        let pool = match current_tract_executor() {
-            Executor::MultiThread(pool) if pool.current_num_threads() > 1 && w.kernel != Kernel::Amx => {
-                Some(pool)
-            }
-            _ => None,
+        let plane = self.out[0] * self.out[1];
+        let part = |channels: std::ops::Range<usize>, sums: &mut [i32], output: &mut [f32]| {
+            let first = channels.start;
+            gemm::multiply(columns, w, channels, count, sums)?;
+            self.scale_out(scaling, first, sums, output);
+            Ok::<(), String>(())
         };
         let result = match pool {
-            Some(pool) => {
+            Some(pool) if w.kernel != Kernel::Amx => {
                 let rows = w.kernel.rows();
                 let half = (w.c_out / rows).div_ceil(2) * rows;
-                let (first, second) = sums.split_at_mut(half * count);
-                let (a, b) = pool.install(|| {
-                    rayon::join(
-                        || gemm::multiply(columns, w, 0..half, count, first),
-                        || gemm::multiply(columns, w, half..w.c_out, count, second),
-                    )
-                });
+                let (sums_a, sums_b) = sums.split_at_mut(half * count);
+                let (out_a, out_b) = output.split_at_mut(half * plane);
+                let (a, b) = side_by_side(
+                    Some(pool),
+                    || part(0..half, sums_a, out_a),
+                    || part(half..w.c_out, sums_b, out_b),
+                );
                 a.and(b)
             }
-            None => gemm::multiply(columns, w, 0..w.c_out, count, sums),
+            _ => part(0..w.c_out, sums, output),
         };
         result.map_err(|e| format_err!("QuantConv: {e}"))
     }
 
-    /// The sums with the zero points' terms, scaled and biased, into `output`: a channel's
-    /// row of sums to its output row, contiguous both (vectorised).
+    /// Channels `first..` of the sums (`[channel][count_padded]`) with the zero points' terms,
+    /// scaled and biased, into their output planes: a channel's row of sums to its output row,
+    /// contiguous both (vectorised).
     #[inline(always)]
-    fn scale_out(&self, s: &Scaling, output: &mut [f32]) {
+    fn scale_out(&self, s: &Scaling, first: usize, sums: &[i32], output: &mut [f32]) {
         let [oh, ow] = self.out;
         let l = &self.layout;
-        for (co, plane) in output
+        let channels = output
             .chunks_exact_mut(oh * ow)
-            .enumerate()
-            .take(self.weights.c_out)
-        {
+            .zip(sums.chunks_exact(l.count_padded))
+            .enumerate();
+        for (i, (plane, sums)) in channels {
+            let co = first + i;
             let (channel_term, bias) = (s.xz.wrapping_mul(self.weight_sums[co]), self.bias[co]);
-            let sums = &s.sums[co * l.count_padded..][..l.count];
             for (oy, out_row) in plane.chunks_exact_mut(ow).enumerate() {
                 let q0 = oy * l.columns;
                 let row = sums[q0..q0 + ow].iter().zip(&s.column_terms[q0..q0 + ow]);
@@ -389,9 +444,20 @@ impl QuantConv {
     }
 }
 
-/// What [`QuantConv::scale_out`] reads.
+/// `a` and `b` side by side on `pool`, else one after the other.
+fn side_by_side<RA: Send, RB: Send>(
+    pool: Option<&ThreadPool>,
+    a: impl FnOnce() -> RA + Send,
+    b: impl FnOnce() -> RB + Send,
+) -> (RA, RB) {
+    match pool {
+        Some(pool) => pool.install(|| rayon::join(a, b)),
+        None => (a(), b()),
+    }
+}
+
+/// What [`QuantConv::scale_out`] reads besides the sums.
 struct Scaling<'a> {
-    sums: &'a [i32],
     /// Per pixel: the terms of the zero points that do not depend on the output channel.
     column_terms: &'a [i32],
     out_scale: f32,
@@ -454,21 +520,37 @@ fn quantise(x: f32, scale: f32, zero: u8) -> u8 {
     unsafe { v.to_int_unchecked::<u8>() }
 }
 
-/// `input` (NCHW `f32`) quantised into planes of four channels (`[c / 4][pixel][4]`, padded;
-/// pads and slack at the zero point). Four channel rows are quantised whole (vectorised), then
-/// interleaved.
+/// An NCHW `f32` input and the `u8` grid it is quantised to.
+struct Quantised<'a> {
+    input: &'a [f32],
+    scale: f32,
+    zero: u8,
+}
+
+/// The input's channel groups from `first_group` on, as many as `image` holds, quantised into
+/// planes of four channels (`[group][pixel][4]`, padded; pads and slack at the zero point),
+/// and their Σ over each padded pixel into `pixel_sums`. Four channel rows are quantised whole
+/// (vectorised), then interleaved.
 #[inline(always)]
-fn fill_planes(g: &Geometry, input: &[f32], scale: f32, zero: u8, row_buffers: &mut [u8], image: &mut [u8]) {
+fn fill_planes(
+    g: &Geometry,
+    x: &Quantised,
+    first_group: usize,
+    image: &mut [u8],
+    row_buffers: &mut [u8],
+    pixel_sums: &mut [i32],
+) {
     let [_, wp] = g.padded();
-    image.fill(zero);
-    let plane = image.len() / (g.c_in / GROUP);
+    image.fill(x.zero);
+    pixel_sums.fill(0);
+    let plane = g.plane_pixels() * GROUP;
     let in_plane = g.h * g.w;
-    for (group, planes) in image.chunks_exact_mut(plane).enumerate() {
+    for (group, planes) in (first_group..).zip(image.chunks_exact_mut(plane)) {
         for y in 0..g.h {
             for (b, buffer) in row_buffers.chunks_exact_mut(g.w).enumerate() {
-                let values = &input[(group * GROUP + b) * in_plane + y * g.w..][..g.w];
-                for (q, &x) in buffer.iter_mut().zip(values) {
-                    *q = quantise(x, scale, zero);
+                let values = &x.input[(group * GROUP + b) * in_plane + y * g.w..][..g.w];
+                for (q, &v) in buffer.iter_mut().zip(values) {
+                    *q = quantise(v, x.scale, x.zero);
                 }
             }
             let row = &mut planes[((y + g.pads[0]) * wp + g.pads[1]) * GROUP..][..g.w * GROUP];
@@ -478,14 +560,25 @@ fn fill_planes(g: &Geometry, input: &[f32], scale: f32, zero: u8, row_buffers: &
                 }
             }
         }
+        add_plane(pixel_sums, planes, GROUP);
     }
 }
 
-/// `input` quantised into a padded NCHW `image`, pads at the zero point.
+/// Adds each pixel's `step` values in `values` to its sum.
 #[inline(always)]
-fn fill_nchw(g: &Geometry, input: &[f32], scale: f32, zero: u8, image: &mut [u8]) {
+fn add_plane(sums: &mut [i32], values: &[u8], step: usize) {
+    for (sum, pixel) in sums.iter_mut().zip(values.chunks_exact(step)) {
+        *sum = sum.wrapping_add(pixel.iter().fold(0i32, |s, &v| s.wrapping_add(i32::from(v))));
+    }
+}
+
+/// `input` quantised into a padded NCHW `image`, pads at the zero point, and Σ over each padded
+/// pixel's channels into `pixel_sums`.
+#[inline(always)]
+fn fill_nchw(g: &Geometry, input: &[f32], scale: f32, zero: u8, image: &mut [u8], pixel_sums: &mut [i32]) {
     let [hp, wp] = g.padded();
     image.fill(zero);
+    pixel_sums.fill(0);
     for (values, plane) in input.chunks_exact(g.h * g.w).zip(image.chunks_exact_mut(hp * wp)) {
         for (y, row) in values.chunks_exact(g.w).enumerate() {
             let dst = &mut plane[(y + g.pads[0]) * wp + g.pads[1]..][..g.w];
@@ -493,6 +586,7 @@ fn fill_nchw(g: &Geometry, input: &[f32], scale: f32, zero: u8, image: &mut [u8]
                 *q = quantise(x, scale, zero);
             }
         }
+        add_plane(pixel_sums, plane, 1);
     }
 }
 

@@ -72,8 +72,10 @@ fn geometry(c_in: usize, h: usize, w: usize, k: usize, s: usize, p: usize) -> Ge
     }
 }
 
-/// Stride 1 over whole chunks (rows read in place), stride 2 and a 1 × 1 (rows gathered), and
-/// channels that are not whole chunks, each on every kernel this CPU has, with full-range
+/// Stride 1 over whole chunks (rows read in place), stride 2 and a 1 × 1 (patches gathered from
+/// planes of four channels), channels that are not whole chunks, and channels that are not
+/// whole groups of four (an NCHW image, patches gathered byte by byte), each on every kernel
+/// this CPU has, with full-range
 /// weights, 7-bit ones (`reduce_range`) and ones of which one value in 130 lies out of the
 /// narrow kernel's reach (AVX2's narrow kernel for the last two).
 #[test]
@@ -84,6 +86,7 @@ fn fused_convolutions_give_the_operators_values() {
             case(geometry(64, 9, 8, 3, 2, 1), 64, kernel, weights.clone());
             case(geometry(128, 6, 5, 1, 2, 0), 32, kernel, weights.clone());
             case(geometry(24, 5, 6, 3, 1, 1), 32, kernel, weights.clone());
+            case(geometry(6, 5, 6, 3, 2, 1), 32, kernel, weights.clone());
             case(geometry(64, 4, 4, 3, 1, 0), 48, kernel, weights.clone());
             case(geometry(64, 4, 4, 3, 1, 0), 30, kernel, weights.clone());
         }
@@ -106,8 +109,9 @@ fn shapes_that_disagree_are_refused() {
     assert!(QuantConv::new(too_small, &[0; 32 * 64 * 9], 0, 1.0, &bias, Kernel::Portable).is_none());
 }
 
-/// On a pool of two (the gaze network's when the probe says it pays), the product's halves
-/// side by side give the same values, channel counts that split unevenly included.
+/// On a pool of two (the gaze network's when the probe says it pays), the halves side by side —
+/// of the image's fill, the gathered patches and the product — give the same values, channel
+/// and group counts that split unevenly included.
 #[test]
 fn the_product_split_over_a_pool_gives_the_same_values() {
     use tract_linalg::multithread::{multithread_tract_scope, Executor};
@@ -117,6 +121,9 @@ fn the_product_split_over_a_pool_gives_the_same_values() {
             case(geometry(64, 9, 7, 3, 1, 1), 32, kernel, (60..190, 122));
             case(geometry(64, 4, 4, 3, 1, 0), 48, kernel, (0..256, 131));
             case(geometry(24, 5, 6, 3, 1, 1), 36, kernel, (0..128, 61));
+            case(geometry(20, 9, 8, 3, 2, 1), 36, kernel, (60..190, 122));
+            case(geometry(128, 6, 5, 1, 2, 0), 32, kernel, (0..256, 131));
+            case(geometry(6, 5, 6, 3, 2, 1), 32, kernel, (0..256, 131));
         }
     });
 }
