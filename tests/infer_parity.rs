@@ -156,9 +156,10 @@ parity!(
     "retinaface_mnet025_640x360"
 );
 
-/// tract runs the MediaPipe networks with our pools and PReLU (`infer::tract_ops`), so the
+/// tract runs the MediaPipe networks with our pools, depthwise convolutions and PReLU
+/// (`infer::tract_ops`), and with our 1 × 1 convolutions where the CPU has AVX2 + FMA, so the
 /// parity tests above check those ops on real graphs; a tract upgrade that changed the
-/// decluttered graph and silently stopped the swap fails here.
+/// (decluttered) graph and silently stopped a swap fails here.
 #[test]
 fn the_mediapipe_networks_run_our_pools_and_prelus_on_tract() {
     for (name, prelus) in [
@@ -173,6 +174,10 @@ fn the_mediapipe_networks_run_our_pools_and_prelus_on_tract() {
         let count = |op: &str| ops.iter().filter(|o| o.as_str() == op).count();
         assert!(count("MaxPool2x2") > 0, "{name}: {ops:?}");
         assert!(count("Depthwise3x3") > 0, "{name}: {ops:?}");
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            assert!(count("Pointwise1x1") > 0, "{name}: {ops:?}");
+        }
         assert!(
             ops.iter().all(|o| !o.contains("MaxPool") || o == "MaxPool2x2"),
             "{name}: {ops:?}"

@@ -78,10 +78,14 @@ impl TractNet {
         }
         let mut typed = model
             .into_typed()
-            .and_then(|m| m.into_decluttered())
+            .map_err(|e| mismatch(format!("the spec's input shapes do not fit: {e}")))?;
+        let pointwise =
+            super::tract_ops::swap_before_declutter(&mut typed).map_err(|e| tract_error(name, e))?;
+        let mut typed = typed
+            .into_decluttered()
             .map_err(|e| mismatch(format!("the spec's input shapes do not fit: {e}")))?;
         let swapped = super::tract_ops::swap_ours(&mut typed).map_err(|e| tract_error(name, e))?;
-        tracing::debug!(model = %name, ?swapped, "tract ops swapped for ours");
+        tracing::debug!(model = %name, pointwise, ?swapped, "tract ops swapped for ours");
         let typed = typed.into_optimized().map_err(|e| tract_error(name, e))?;
         if typed.outputs.len() != spec.outputs.len() {
             return Err(mismatch(format!(

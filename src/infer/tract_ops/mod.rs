@@ -1,13 +1,16 @@
 //! Faster ops of ours for the tract ops and op chains that cost our networks most (`bench
-//! profile` shows where tract's time goes; docs/PERFORMANCE.md). Two ways in: swapped in after
-//! tract's declutter pass ([`swap_ours`]: pools, PReLU, f32 convolutions on AMX-BF16), or written into the ONNX graph before
-//! tract parses it as a node only our [`register`] makes loadable ([`fuse_dynamic_int8`]). Each
+//! profile` shows where tract's time goes; docs/PERFORMANCE.md). Three ways in: swapped in
+//! after tract's declutter pass ([`swap_ours`]: pools, PReLU, depthwise convolutions, f32
+//! convolutions on AMX-BF16), before it ([`swap_before_declutter`]: 1 × 1 convolutions, which
+//! the pass turns into matrix products), or written into the ONNX graph before tract parses it
+//! as a node only our [`register`] makes loadable ([`fuse_dynamic_int8`]). Each
 //! computes the values of what it replaces, so the ONNX files, their specs and the parity
 //! fixtures stay those of the conversion; rten gets the graph as it is.
 
 mod bf16_conv;
 mod depthwise;
 mod max_pool;
+mod pointwise;
 mod prelu;
 mod quant_conv;
 
@@ -35,6 +38,12 @@ pub(super) fn swap_ours(model: &mut TypedModel) -> TractResult<Swapped> {
         depthwise: depthwise::swap_depthwise(model)?,
         bf16_convs: bf16_conv::swap_bf16_convs(model)?,
     })
+}
+
+/// Swaps, in a typed model not yet decluttered, the nodes whose op of ours must see them
+/// before the declutter pass rewrites them: 1 × 1 convolutions. How many.
+pub(super) fn swap_before_declutter(model: &mut TypedModel) -> TractResult<usize> {
+    pointwise::swap_pointwise(model)
 }
 
 /// Replaces each node `op_for` gives an op for by that op, on the node's first input (an op of
@@ -84,10 +93,7 @@ fn const_conv(model: &TypedModel, node: &TypedNode) -> TractResult<Option<ConstC
     let Some(shape) = fact.shape.as_concrete() else {
         return Ok(None);
     };
-    let (kernel, bias) = (
-        model.outlet_fact(node.inputs[1])?.konst.clone(),
-        model.outlet_fact(node.inputs[2])?.konst.clone(),
-    );
+    let (kernel, bias) = (constant(model, node.inputs[1])?, constant(model, node.inputs[2])?);
     let (Some(kernel), Some(bias)) = (kernel, bias) else {
         return Ok(None);
     };
@@ -125,6 +131,23 @@ fn const_conv(model: &TypedModel, node: &TypedNode) -> TractResult<Option<ConstC
             _ => bias.to_vec(),
         },
     }))
+}
+
+/// The constant at `outlet`, also where it still goes through a `Cast` (before declutter, a
+/// convolution's bias does: [`swap_before_declutter`]).
+fn constant(model: &TypedModel, outlet: OutletId) -> TractResult<Option<Arc<Tensor>>> {
+    use tract_onnx::tract_core::ops::cast::Cast;
+    if let Some(konst) = &model.outlet_fact(outlet)?.konst {
+        return Ok(Some(konst.clone()));
+    }
+    let node = &model.nodes[outlet.node];
+    let (Some(cast), [source]) = (node.op_as::<Cast>(), &node.inputs[..]) else {
+        return Ok(None);
+    };
+    match &model.outlet_fact(*source)?.konst {
+        Some(konst) => Ok(Some(konst.cast_to_dt(cast.to)?.into_owned().into_arc_tensor())),
+        None => Ok(None),
+    }
 }
 
 /// An NCHW f32 convolution of ours run image by image: the input checked against the `[c_in,

@@ -1,0 +1,283 @@
+//! 1 × 1 f32 convolutions (stride 1, unpadded, one group), the MediaPipe networks' other half:
+//! the face mesh's 22 hold 24.9 M of its 35 M multiply-adds, BlazeFace's 48 hold 81 M. tract's
+//! declutter turns each into a matrix product that packs its activations every run (the face
+//! mesh's ran at ~9 G/s, 2.7 of its 5.7 ms; docs/PERFORMANCE.md). Here the output is computed
+//! straight from the NCHW planes: per block of pixels and of four output channels, each input
+//! channel's pixels times the four weights, added in channel order (AVX2 + FMA sixteen pixels
+//! at a time where the CPU has them, else slice loops that vectorise). Swapped in before the
+//! declutter pass, while the node is still a convolution.
+
+use std::sync::Arc;
+use tract_onnx::prelude::*;
+use tract_onnx::tract_core::internal::*;
+use tract_onnx::tract_core::{args_1, as_op, op_as_typed_op, op_out_of_plan};
+
+/// Output channels one block covers.
+const ROWS: usize = 4;
+/// Pixels one block covers: two AVX2 registers.
+const PIXELS: usize = 16;
+
+/// Replaces by [`Pointwise1x1`] every convolution it covers. Returns how many.
+pub(super) fn swap_pointwise(model: &mut TypedModel) -> TractResult<usize> {
+    if Kernel::here().is_none() {
+        return Ok(0);
+    }
+    super::swap_each(model, pointwise)
+}
+
+/// The [`Pointwise1x1`] that computes what `node` does, when there is one.
+fn pointwise(model: &TypedModel, node: &TypedNode) -> TractResult<Option<Pointwise1x1>> {
+    let Some(conv) = super::const_conv(model, node)? else {
+        return Ok(None);
+    };
+    if conv.group != 1 || conv.kernel != [1, 1] || conv.strides != [1, 1] || conv.pads != [0; 4] {
+        return Ok(None);
+    }
+    Ok(Pointwise1x1::new(conv.image, &conv.weights, &conv.bias))
+}
+
+/// The op: weights in blocks of four output channels, `[block][c_in][4]` (the last block
+/// padded with zeros).
+#[derive(Clone)]
+pub(super) struct Pointwise1x1 {
+    c_in: usize,
+    c_out: usize,
+    pixels: usize,
+    /// The input's `[h, w]`, for tract's facts.
+    hw: [usize; 2],
+    blocks: Arc<Vec<f32>>,
+    bias: Arc<Vec<f32>>,
+}
+
+impl std::fmt::Debug for Pointwise1x1 {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(
+            f,
+            "Pointwise1x1({} → {} channels, {:?})",
+            self.c_in, self.c_out, self.hw
+        )
+    }
+}
+
+impl PartialEq for Pointwise1x1 {
+    fn eq(&self, other: &Self) -> bool {
+        self.hw == other.hw && Arc::ptr_eq(&self.blocks, &other.blocks)
+    }
+}
+impl Eq for Pointwise1x1 {}
+
+impl Pointwise1x1 {
+    /// An input `[c_in, h, w]`, `weights` `[c_out, c_in]`, `bias` one per output channel;
+    /// `None` when they disagree.
+    fn new([c_in, h, w]: [usize; 3], weights: &[f32], bias: &[f32]) -> Option<Self> {
+        let (c_out, pixels) = (bias.len(), h * w);
+        if c_in == 0 || c_out == 0 || pixels == 0 || weights.len() != c_out * c_in {
+            return None;
+        }
+        let mut blocks = vec![0.0; c_out.div_ceil(ROWS) * c_in * ROWS];
+        for (co, row) in weights.chunks_exact(c_in).enumerate() {
+            for (ci, &v) in row.iter().enumerate() {
+                blocks[((co / ROWS) * c_in + ci) * ROWS + co % ROWS] = v;
+            }
+        }
+        Some(Self {
+            c_in,
+            c_out,
+            pixels,
+            hw: [h, w],
+            blocks: Arc::new(blocks),
+            bias: Arc::new(bias.to_vec()),
+        })
+    }
+
+    /// The input `[c_in, h, w]` and output `[c_out, h, w]` of one image.
+    fn image_dims(&self) -> ([usize; 3], [usize; 3]) {
+        let [h, w] = self.hw;
+        ([self.c_in, h, w], [self.c_out, h, w])
+    }
+
+    /// One `[c_in, h, w]` image into `[c_out, h, w]`.
+    fn convolve(&self, input: &[f32], output: &mut [f32]) -> TractResult<()> {
+        let kernel = Kernel::here().unwrap_or(Kernel::Portable);
+        self.convolve_on(kernel, input, output);
+        Ok(())
+    }
+
+    /// Pixel blocks outside, channel blocks inside: a pixel block's input (16 values a
+    /// channel) stays in L1 while every output channel reads it.
+    fn convolve_on(&self, kernel: Kernel, input: &[f32], output: &mut [f32]) {
+        let (n, c_in) = (self.pixels, self.c_in);
+        for p0 in (0..n).step_by(PIXELS) {
+            let len = PIXELS.min(n - p0);
+            for (block, weights) in self.blocks.chunks_exact(c_in * ROWS).enumerate() {
+                let co = block * ROWS;
+                let rows = ROWS.min(self.c_out - co);
+                let mut sums = [[0f32; PIXELS]; ROWS];
+                kernel.run(input, n, p0, len, weights, &mut sums);
+                for (r, sums) in sums.iter().enumerate().take(rows) {
+                    let (bias, out) = (self.bias[co + r], &mut output[(co + r) * n + p0..][..len]);
+                    for (o, &s) in out.iter_mut().zip(sums) {
+                        *o = s + bias;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One block's sums: `sums[r][x] = Σ_ci weights[ci][r] · input[ci · n + p0 + x]` for `x <
+/// len`, the channels in order.
+#[derive(Debug, Clone, Copy)]
+enum Kernel {
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// Slice loops that vectorise on every target (NEON on the board); tests only on x86-64.
+    Portable,
+}
+
+impl Kernel {
+    /// The kernel this CPU runs, where one beats tract's packed product: AVX2 + FMA on x86-64.
+    /// Elsewhere (the ARM board) tract's own NEON product stays until a NEON kernel is measured.
+    fn here() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return Some(Kernel::Avx2);
+        }
+        None
+    }
+
+    #[inline]
+    fn run(
+        self,
+        input: &[f32],
+        n: usize,
+        p0: usize,
+        len: usize,
+        weights: &[f32],
+        sums: &mut [[f32; PIXELS]; ROWS],
+    ) {
+        let c_in = weights.len() / ROWS;
+        assert!(
+            len <= PIXELS && p0 + len <= n && input.len() >= c_in * n,
+            "a block inside the input"
+        );
+        match self {
+            // Safety: AVX2 and FMA present (`here`); the block lies inside the input (above).
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { avx2_block(input, n, p0, len, weights, sums) },
+            Kernel::Portable => {
+                for (ci, w) in weights.chunks_exact(ROWS).enumerate() {
+                    let x = &input[ci * n + p0..][..len];
+                    for (row, &w) in sums.iter_mut().zip(w) {
+                        for (s, &v) in row.iter_mut().zip(x) {
+                            *s += w * v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// # Safety
+/// AVX2 and FMA present; `p0 + len ≤ n`, `len ≤ 16`, `input` holds `weights.len() / 4` planes
+/// of `n`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn avx2_block(
+    input: &[f32],
+    n: usize,
+    p0: usize,
+    len: usize,
+    weights: &[f32],
+    sums: &mut [[f32; PIXELS]; ROWS],
+) {
+    use std::arch::x86_64::*;
+    let c_in = weights.len() / ROWS;
+    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let masks = [
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(len.min(8) as i32), lane),
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(len.saturating_sub(8) as i32), lane),
+    ];
+    let src = input.as_ptr().wrapping_add(p0);
+    let w = weights.as_ptr();
+    // Masked loads and stores, `wrapping_add`: see `depthwise::avx2_row` (plain loads and
+    // `add` carry precondition checks in our build). Safety (all below): every load is of
+    // plane `ci < c_in` at pixels `p0..p0 + len` (masked past `len`), or of the weights.
+    unsafe {
+        let mut acc = [[_mm256_setzero_ps(); 2]; ROWS];
+        for ci in 0..c_in {
+            let p = src.wrapping_add(ci * n);
+            let x = [
+                _mm256_maskload_ps(p, masks[0]),
+                _mm256_maskload_ps(p.wrapping_add(8), masks[1]),
+            ];
+            for (r, acc) in acc.iter_mut().enumerate() {
+                let b = _mm256_broadcast_ss(&*w.wrapping_add(ci * ROWS + r));
+                acc[0] = _mm256_fmadd_ps(b, x[0], acc[0]);
+                acc[1] = _mm256_fmadd_ps(b, x[1], acc[1]);
+            }
+        }
+        let all = _mm256_set1_epi32(-1);
+        for (row, acc) in sums.iter_mut().zip(&acc) {
+            _mm256_maskstore_ps(row.as_mut_ptr(), all, acc[0]);
+            _mm256_maskstore_ps(row.as_mut_ptr().wrapping_add(8), all, acc[1]);
+        }
+    }
+}
+
+// Safety: `convolve` writes every value of each image's output (every channel's pixels, block
+// by block).
+super::image_convolution_op!(Pointwise1x1, "Pointwise1x1");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The convolution as its definition says, in plain loops.
+    fn reference(c_in: usize, n: usize, input: &[f32], weights: &[f32], bias: &[f32]) -> Vec<f32> {
+        let mut out = vec![0f32; bias.len() * n];
+        for (co, &b) in bias.iter().enumerate() {
+            for p in 0..n {
+                let sum: f64 = (0..c_in)
+                    .map(|ci| f64::from(weights[co * c_in + ci]) * f64::from(input[ci * n + p]))
+                    .sum();
+                out[co * n + p] = (sum + f64::from(b)) as f32;
+            }
+        }
+        out
+    }
+
+    /// Whole blocks, a pixel tail, channel counts that are not whole blocks, a single pixel:
+    /// each within f32 rounding of the definition on both kernels.
+    #[test]
+    fn pointwise_convolutions_give_the_definitions_values() {
+        let mut rng = crate::rng::SplitMix64::new(9);
+        for (c_in, c_out, n) in [(16, 16, 64), (32, 64, 37), (5, 6, 16), (128, 32, 9), (3, 1, 1)] {
+            let mut random =
+                |k: usize| -> Vec<f32> { (0..k).map(|_| rng.below(2001) as f32 / 1000.0 - 1.0).collect() };
+            let (input, weights, bias) = (random(c_in * n), random(c_out * c_in), random(c_out));
+            let op = Pointwise1x1::new([c_in, 1, n], &weights, &bias).unwrap();
+            let expected = reference(c_in, n, &input, &weights, &bias);
+            let kernels = [Some(Kernel::Portable), Kernel::here()];
+            for kernel in kernels.into_iter().flatten() {
+                let mut got = vec![f32::NAN; c_out * n];
+                op.convolve_on(kernel, &input, &mut got);
+                for (i, (a, b)) in got.iter().zip(&expected).enumerate() {
+                    assert!(
+                        (a - b).abs() <= 1e-4,
+                        "{c_in} → {c_out} × {n} on {kernel:?}, value {i}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn shapes_that_disagree_are_refused() {
+        assert!(Pointwise1x1::new([4, 3, 3], &[0.0; 8], &[0.0; 2]).is_some());
+        assert!(Pointwise1x1::new([4, 3, 3], &[0.0; 7], &[0.0; 2]).is_none());
+        assert!(Pointwise1x1::new([0, 3, 3], &[], &[0.0; 2]).is_none());
+        assert!(Pointwise1x1::new([4, 0, 3], &[0.0; 8], &[0.0; 2]).is_none());
+    }
+}
