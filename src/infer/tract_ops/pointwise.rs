@@ -106,27 +106,22 @@ impl Pointwise1x1 {
     /// Pixel blocks outside, channel blocks inside: a pixel block's input (16 values a
     /// channel) stays in L1 while every output channel reads it.
     fn convolve_on(&self, kernel: Kernel, input: &[f32], output: &mut [f32]) {
-        let (n, c_in) = (self.pixels, self.c_in);
+        let n = self.pixels;
+        let blocks = self.blocks.chunks_exact(self.c_in * ROWS);
         for p0 in (0..n).step_by(PIXELS) {
             let len = PIXELS.min(n - p0);
-            for (block, weights) in self.blocks.chunks_exact(c_in * ROWS).enumerate() {
+            for (block, weights) in blocks.clone().enumerate() {
                 let co = block * ROWS;
-                let rows = ROWS.min(self.c_out - co);
-                let mut sums = [[0f32; PIXELS]; ROWS];
-                kernel.run(input, n, p0, len, weights, &mut sums);
-                for (r, sums) in sums.iter().enumerate().take(rows) {
-                    let (bias, out) = (self.bias[co + r], &mut output[(co + r) * n + p0..][..len]);
-                    for (o, &s) in out.iter_mut().zip(sums) {
-                        *o = s + bias;
-                    }
-                }
+                let bias = &self.bias[co..(co + ROWS).min(self.c_out)];
+                kernel.run(input, [p0, len], weights, bias, &mut output[co * n..]);
             }
         }
     }
 }
 
-/// One block's sums: `sums[r][x] = Σ_ci weights[ci][r] · input[ci · n + p0 + x]` for `x <
-/// len`, the channels in order.
+/// One block: `out[r · n + p0 + x] = bias[r] + Σ_ci weights[ci][r] · input[ci · n + p0 + x]`
+/// for each of `bias.len()` rows and `x < len` (`n` the pixels of a plane), the channels in
+/// order.
 #[derive(Debug, Clone, Copy)]
 enum Kernel {
     #[cfg(target_arch = "x86_64")]
@@ -147,30 +142,29 @@ impl Kernel {
     }
 
     #[inline]
-    fn run(
-        self,
-        input: &[f32],
-        n: usize,
-        p0: usize,
-        len: usize,
-        weights: &[f32],
-        sums: &mut [[f32; PIXELS]; ROWS],
-    ) {
+    fn run(self, input: &[f32], [p0, len]: [usize; 2], weights: &[f32], bias: &[f32], out: &mut [f32]) {
         let c_in = weights.len() / ROWS;
+        let n = input.len() / c_in;
+        let rows = bias.len();
         assert!(
-            len <= PIXELS && p0 + len <= n && input.len() >= c_in * n,
-            "a block inside the input"
+            len <= PIXELS
+                && p0 + len <= n
+                && (1..=ROWS).contains(&rows)
+                && out.len() >= (rows - 1) * n + p0 + len,
+            "a block inside the input and the output"
         );
         match self {
-            // Safety: AVX2 and FMA present (`here`); the block lies inside the input (above).
+            // Safety: AVX2 and FMA present (`here`); the block lies inside the input and the
+            // output (above).
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { avx2_block(input, n, p0, len, weights, sums) },
+            Kernel::Avx2 => unsafe { avx2_block(input, [n, p0, len], weights, bias, out) },
             Kernel::Portable => {
-                for (ci, w) in weights.chunks_exact(ROWS).enumerate() {
-                    let x = &input[ci * n + p0..][..len];
-                    for (row, &w) in sums.iter_mut().zip(w) {
-                        for (s, &v) in row.iter_mut().zip(x) {
-                            *s += w * v;
+                for (r, &b) in bias.iter().enumerate() {
+                    let o = &mut out[r * n + p0..][..len];
+                    o.fill(b);
+                    for (ci, w) in weights.chunks_exact(ROWS).enumerate() {
+                        for (o, &v) in o.iter_mut().zip(&input[ci * n + p0..][..len]) {
+                            *o += w[r] * v;
                         }
                     }
                 }
@@ -181,47 +175,54 @@ impl Kernel {
 
 /// # Safety
 /// AVX2 and FMA present; `p0 + len ≤ n`, `len ≤ 16`, `input` holds `weights.len() / 4` planes
-/// of `n`.
+/// of `n`, `out` holds `bias.len() ≤ 4` of them (the last up to `p0 + len`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn avx2_block(
     input: &[f32],
-    n: usize,
-    p0: usize,
-    len: usize,
+    [n, p0, len]: [usize; 3],
     weights: &[f32],
-    sums: &mut [[f32; PIXELS]; ROWS],
+    bias: &[f32],
+    out: &mut [f32],
 ) {
     use std::arch::x86_64::*;
-    let c_in = weights.len() / ROWS;
     let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     let masks = [
         _mm256_cmpgt_epi32(_mm256_set1_epi32(len.min(8) as i32), lane),
         _mm256_cmpgt_epi32(_mm256_set1_epi32(len.saturating_sub(8) as i32), lane),
     ];
-    let src = input.as_ptr().wrapping_add(p0);
-    let w = weights.as_ptr();
-    // Masked loads and stores, `wrapping_add`: see `depthwise::avx2_row` (plain loads and
-    // `add` carry precondition checks in our build). Safety (all below): every load is of
-    // plane `ci < c_in` at pixels `p0..p0 + len` (masked past `len`), or of the weights.
+    // Masked loads and stores past the block's end, `wrapping_add`: see `depthwise::avx2_row`
+    // (plain loads and `add` carry precondition checks in our build); the planes and weights
+    // by iterators, so the loop has no index arithmetic to check either. Safety (all below):
+    // every load is of a plane at pixels `p0..p0 + len` (masked past `len`), every store of row
+    // `r < bias.len()` of `out` at the same pixels.
     unsafe {
         let mut acc = [[_mm256_setzero_ps(); 2]; ROWS];
-        for ci in 0..c_in {
-            let p = src.wrapping_add(ci * n);
+        for (acc, &b) in acc.iter_mut().zip(bias) {
+            *acc = [_mm256_set1_ps(b); 2];
+        }
+        for (w, plane) in weights.chunks_exact(ROWS).zip(input.chunks_exact(n)) {
+            let p = plane.as_ptr().wrapping_add(p0);
             let x = [
                 _mm256_maskload_ps(p, masks[0]),
                 _mm256_maskload_ps(p.wrapping_add(8), masks[1]),
             ];
-            for (r, acc) in acc.iter_mut().enumerate() {
-                let b = _mm256_broadcast_ss(&*w.wrapping_add(ci * ROWS + r));
+            for (acc, &w) in acc.iter_mut().zip(w) {
+                let b = _mm256_set1_ps(w);
                 acc[0] = _mm256_fmadd_ps(b, x[0], acc[0]);
                 acc[1] = _mm256_fmadd_ps(b, x[1], acc[1]);
             }
         }
-        let all = _mm256_set1_epi32(-1);
-        for (row, acc) in sums.iter_mut().zip(&acc) {
-            _mm256_maskstore_ps(row.as_mut_ptr(), all, acc[0]);
-            _mm256_maskstore_ps(row.as_mut_ptr().wrapping_add(8), all, acc[1]);
+        let dst = out.as_mut_ptr().wrapping_add(p0);
+        for (r, acc) in acc.iter().enumerate().take(bias.len()) {
+            let row = dst.wrapping_add(r * n);
+            if len == PIXELS {
+                _mm256_storeu_ps(row, acc[0]);
+                _mm256_storeu_ps(row.wrapping_add(8), acc[1]);
+            } else {
+                _mm256_maskstore_ps(row, masks[0], acc[0]);
+                _mm256_maskstore_ps(row.wrapping_add(8), masks[1], acc[1]);
+            }
         }
     }
 }
