@@ -2,6 +2,7 @@
 //! tap: the 2×2 stride-2 pools of the MediaPipe networks get [`MaxPool2x2`], others (ResNet's
 //! padded 3×3 stride-2 stem pool) [`MaxPoolRows`].
 
+use tract_linalg::multithread::{current_tract_executor, Executor};
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 use tract_onnx::tract_core::ops::cnn::MaxPool;
@@ -249,13 +250,28 @@ impl EvalOp for MaxPoolRows {
             "MaxPoolRows on {shape:?}, built for {:?}",
             self.input
         );
-        let mut folded = vec![0f32; self.folded_len()];
-        let [out_h, out_w] = self.output;
-        pooled(&input, self.output, |plain, out| {
-            let planes = plain.chunks_exact(self.input[0] * self.input[1]);
+        let (plane_in, [out_h, out_w]) = (self.input[0] * self.input[1], self.output);
+        let pool_planes = |plain: &[f32], out: &mut [f32]| {
+            let mut folded = vec![0f32; self.folded_len()];
+            let planes = plain.chunks_exact(plane_in);
             for (plane, pooled) in planes.zip(out.chunks_exact_mut(out_h * out_w)) {
                 self.pool_plane(plane, pooled, &mut folded);
             }
+        };
+        // The planes in two halves side by side where the network runs on a pool (ETH-XGaze's
+        // stem, 0.8 ms on one thread).
+        let pool = match current_tract_executor() {
+            Executor::MultiThread(pool) if pool.current_num_threads() > 1 => Some(pool),
+            _ => None,
+        };
+        pooled(&input, self.output, |plain, out| match pool {
+            Some(pool) => {
+                let half = plain.len() / plane_in / 2;
+                let (plain_a, plain_b) = plain.split_at(half * plane_in);
+                let (out_a, out_b) = out.split_at_mut(half * out_h * out_w);
+                pool.install(|| rayon::join(|| pool_planes(plain_a, out_a), || pool_planes(plain_b, out_b)));
+            }
+            None => pool_planes(plain, out),
         })
     }
 }
@@ -329,9 +345,12 @@ mod tests {
         }
     }
 
-    /// Padded, unpadded, odd and strided pools: the same values as tract's own.
+    /// Padded, unpadded, odd and strided pools: the same values as tract's own, on one thread
+    /// and with the planes in two halves on a pool of two (odd plane counts included).
     #[test]
     fn row_pools_give_the_same_values() {
+        use tract_linalg::multithread::multithread_tract_scope;
+        let two = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap());
         let padded = |b, a| PaddingSpec::Explicit(tvec!(b, b), tvec!(a, a));
         for (shape, kernel, stride, padding) in [
             ([1, 3, 9, 8], 3, 2, padded(1, 1)),
@@ -348,7 +367,10 @@ mod tests {
             );
             let mut model = pool_model(DataFormat::NCHW, &shape, kernel, stride, padding);
             assert_eq!(swap_row_pools(&mut model).unwrap(), 1, "{what}");
+            let split =
+                multithread_tract_scope(Executor::MultiThread(two.clone()), || run(model.clone(), &x));
             assert_eq!(run(model, &x), plain, "{what}");
+            assert_eq!(split, plain, "{what} on two threads");
         }
         let mut channels_last = pool_model(DataFormat::NHWC, &[1, 8, 6, 3], 3, 2, padded(1, 1));
         assert_eq!(swap_row_pools(&mut channels_last).unwrap(), 0);
