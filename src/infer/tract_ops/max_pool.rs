@@ -251,13 +251,15 @@ impl EvalOp for MaxPoolRows {
             self.input
         );
         let (plane_in, [out_h, out_w]) = (self.input[0] * self.input[1], self.output);
-        let pool_planes = |plain: &[f32], out: &mut [f32]| {
-            let mut folded = vec![0f32; self.folded_len()];
+        let pool_planes = |plain: &[f32], out: &mut [f32], folded: &mut Vec<f32>| {
             let planes = plain.chunks_exact(plane_in);
             for (plane, pooled) in planes.zip(out.chunks_exact_mut(out_h * out_w)) {
-                self.pool_plane(plane, pooled, &mut folded);
+                self.pool_plane(plane, pooled, folded);
             }
         };
+        // Both halves' rows here, on the calling thread: a worker of the loop that steals a
+        // half charges what it allocates to us (`tests/lent_pool_alloc.rs` caught it).
+        let [mut folded_a, mut folded_b] = [(); 2].map(|_| vec![0f32; self.folded_len()]);
         // The planes in two halves side by side where the network runs on a pool (ETH-XGaze's
         // stem, 0.8 ms on one thread).
         let pool = match current_tract_executor() {
@@ -269,9 +271,14 @@ impl EvalOp for MaxPoolRows {
                 let half = plain.len() / plane_in / 2;
                 let (plain_a, plain_b) = plain.split_at(half * plane_in);
                 let (out_a, out_b) = out.split_at_mut(half * out_h * out_w);
-                pool.install(|| rayon::join(|| pool_planes(plain_a, out_a), || pool_planes(plain_b, out_b)));
+                pool.install(|| {
+                    rayon::join(
+                        || pool_planes(plain_a, out_a, &mut folded_a),
+                        || pool_planes(plain_b, out_b, &mut folded_b),
+                    )
+                });
             }
-            None => pool_planes(plain, out),
+            None => pool_planes(plain, out, &mut folded_a),
         })
     }
 }
