@@ -123,14 +123,11 @@ pub struct ModelSpec {
     /// `"tract"` or `"rten"`, read as text so an unknown name gets our error; see [`ModelSpec::engine`].
     #[serde(default, rename = "engine")]
     engine_name: Option<String>,
-    /// The engine where the CPU has AMX int8 tiles ([`super::cpu::amx_int8`]), when that is
-    /// another: tract runs the dynamic-int8 convolutions on them with an op of ours.
+    /// The engine on x86-64, when that is another: there tract runs the dynamic-int8
+    /// convolutions with an op of ours whose integer product has a kernel for each CPU (AMX,
+    /// AVX-512 VNNI, AVX2), faster than rten's on every one measured (docs/PERFORMANCE.md).
     #[serde(default)]
-    engine_with_amx: Option<String>,
-    /// The engine on x86-64 without VNNI ([`super::cpu::int8_dot_saturates`]), when that is
-    /// another: rten's int8 product saturates there, the fused convolution of ours does not.
-    #[serde(default)]
-    engine_without_vnni: Option<String>,
+    engine_on_x86_64: Option<String>,
     pub licence: String,
     pub input: TensorSpec,
     #[serde(default)]
@@ -175,26 +172,12 @@ impl ModelSpec {
         if let Some(name) = &spec.engine_name {
             spec.engine = Engine::parse("engine", name).map_err(|e| spec.error(e.to_string()))?;
         }
-        let on_this_cpu = [
-            ("engine_with_amx", &spec.engine_with_amx, super::cpu::amx_int8()),
-            (
-                "engine_without_vnni",
-                &spec.engine_without_vnni,
-                super::cpu::int8_dot_saturates(),
-            ),
-        ];
-        let mut chosen = None;
-        for (field, name, applies) in on_this_cpu {
-            if let Some(name) = name {
-                let engine = Engine::parse(field, name).map_err(|e| spec.error(e.to_string()))?;
-                if applies && chosen.is_none() {
-                    chosen = Some((engine, name.clone()));
-                }
+        if let Some(name) = spec.engine_on_x86_64.clone() {
+            let engine = Engine::parse("engine_on_x86_64", &name).map_err(|e| spec.error(e.to_string()))?;
+            if cfg!(target_arch = "x86_64") {
+                spec.engine = engine;
+                spec.engine_name = Some(name);
             }
-        }
-        if let Some((engine, name)) = chosen {
-            spec.engine = engine;
-            spec.engine_name = Some(name);
         }
         Ok(spec)
     }
@@ -398,45 +381,21 @@ mod tests {
         assert!(message.contains("engine"), "{message}");
     }
 
-    /// `engine_with_amx` wins where this CPU has AMX int8 tiles and is ignored elsewhere; a
-    /// wrong name is refused on every CPU.
+    /// `engine_on_x86_64` wins on x86-64 and is ignored elsewhere; a wrong name is refused on
+    /// every CPU.
     #[test]
-    fn the_amx_engine_is_taken_only_where_the_cpu_has_amx() {
+    fn the_x86_64_engine_is_taken_only_on_x86_64() {
         let engine = |line| ModelSpec::load(&spec_with(with_engine_line(line))).map(|s| s.engine());
-        let on_amx = engine("engine = \"rten\"\nengine_with_amx = \"tract\"").unwrap();
-        let expected = if crate::infer::cpu::amx_int8() {
-            Engine::Tract
-        } else {
-            Engine::Rten
-        };
-        assert_eq!(on_amx, expected);
-        let message = engine("engine_with_amx = \"amx\"").unwrap_err().to_string();
-        assert!(
-            message.contains("`engine_with_amx`") && message.contains("\"tract\", \"rten\""),
-            "{message}"
-        );
-    }
-
-    /// `engine_without_vnni` wins on x86-64 without VNNI, unless this CPU has AMX too (AMX's
-    /// engine first); a wrong name is refused on every CPU.
-    #[test]
-    fn the_engine_without_vnni_is_taken_only_where_int8_products_saturate() {
-        use crate::infer::cpu::{amx_int8, int8_dot_saturates};
-        let engine = |line| ModelSpec::load(&spec_with(with_engine_line(line))).map(|s| s.engine());
-        let chosen = engine("engine = \"rten\"\nengine_without_vnni = \"tract\"").unwrap();
-        let expected = if int8_dot_saturates() {
+        let chosen = engine("engine = \"rten\"\nengine_on_x86_64 = \"tract\"").unwrap();
+        let expected = if cfg!(target_arch = "x86_64") {
             Engine::Tract
         } else {
             Engine::Rten
         };
         assert_eq!(chosen, expected);
-        let both = engine("engine = \"tract\"\nengine_with_amx = \"rten\"\nengine_without_vnni = \"tract\"")
-            .unwrap();
-        let expected = if amx_int8() { Engine::Rten } else { Engine::Tract };
-        assert_eq!(both, expected);
-        let message = engine("engine_without_vnni = \"vnni\"").unwrap_err().to_string();
+        let message = engine("engine_on_x86_64 = \"vnni\"").unwrap_err().to_string();
         assert!(
-            message.contains("`engine_without_vnni`") && message.contains("\"tract\", \"rten\""),
+            message.contains("`engine_on_x86_64`") && message.contains("\"tract\", \"rten\""),
             "{message}"
         );
     }

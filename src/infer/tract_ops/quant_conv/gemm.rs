@@ -1,6 +1,6 @@
 //! The integer matrix product at the heart of the fused convolution (`QuantConv`): `i8`
 //! weights times `u8` activations into `i32`, one row per output channel and one column per
-//! pixel, on Intel AMX tiles where the CPU has them, else AVX2 (x86-64 without AMX), else a
+//! pixel, on Intel AMX tiles where the CPU has them, else AVX-512 VNNI, else AVX2, else a
 //! portable loop: the same exact sums on each.
 //!
 //! The activations are read in AMX's "VNNI" order, four patch bytes of a pixel together: patch
@@ -34,8 +34,8 @@ impl Columns<'_> {
 }
 
 /// Weights as the kernels read them: `w - centre`, one row of `chunks * 64` patch values per
-/// output channel, padded with zeros: as `i8` for AMX, AVX2's narrow kernel and the portable
-/// loop, widened to `i16` for AVX2's general one (whose exact product takes 16-bit pairs).
+/// output channel, padded with zeros: as `i8` for AMX, VNNI, AVX2's narrow kernel and the
+/// portable loop, widened to `i16` for AVX2's general one (whose exact product takes 16-bit pairs).
 pub struct PackedWeights {
     pub c_out: usize,
     pub chunks: usize,
@@ -141,6 +141,9 @@ impl PackedWeights {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
     Amx,
+    /// AVX-512 VNNI's `vpdpbusd`: sixteen pixels' four `u8 × i8` products into `i32` a step,
+    /// exact for any weights.
+    Vnni,
     /// `vpmaddwd` on 16-bit pairs: exact for any weights.
     Avx2,
     /// `vpmaddubsw` on byte pairs, twice as many products a step: exact for weights within
@@ -151,10 +154,12 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    /// AMX when this CPU and kernel allow it, else AVX2, else the portable loop.
+    /// AMX when this CPU and kernel allow it, else VNNI, else AVX2, else the portable loop.
     pub fn best() -> Self {
         if amx::available() {
             Kernel::Amx
+        } else if vnni::available() {
+            Kernel::Vnni
         } else if avx2::available() {
             Kernel::Avx2
         } else {
@@ -169,6 +174,9 @@ impl Kernel {
         if avx2::available() {
             kernels.push(Kernel::Avx2);
         }
+        if vnni::available() {
+            kernels.push(Kernel::Vnni);
+        }
         if amx::available() {
             kernels.push(Kernel::Amx);
         }
@@ -179,6 +187,7 @@ impl Kernel {
     pub fn rows(self) -> usize {
         match self {
             Kernel::Amx => BLOCK,
+            Kernel::Vnni => vnni::ROWS,
             Kernel::Avx2 | Kernel::Avx2Narrow => avx2::ROWS,
             Kernel::Portable => 1,
         }
@@ -195,7 +204,7 @@ impl Kernel {
 }
 
 /// `out[(co - channels.start) * count + q] = Σ_k (w(co, k) - centre) · a(k, q)` for `co` in
-/// `channels` and `q < count`, on the kernel `w` is packed for (for AMX and AVX2 `count` a
+/// `channels` and `q < count`, on the kernel `w` is packed for (for the SIMD kernels `count` a
 /// multiple of [`BLOCK`]; `channels` whole blocks of [`Kernel::rows`]). Disjoint channel
 /// ranges may run side by side.
 pub fn multiply(
@@ -233,6 +242,15 @@ pub fn multiply(
             // inside `w`; every tile load lies inside `a.base` (`fits`) and `w.rows`, every
             // store inside `out`.
             unsafe { amx::multiply(a, w, channels, count, out) };
+        }
+        Kernel::Vnni => {
+            if !count.is_multiple_of(BLOCK) || !vnni::available() {
+                return refused("VNNI");
+            }
+            // Safety: AVX-512 VNNI is available, `count` and `channels` are whole blocks
+            // inside `w`; every load lies inside `a.base` (`fits`) and `w.rows`, every store
+            // inside `out`.
+            unsafe { vnni::multiply(a, w, channels, count, out) };
         }
         Kernel::Avx2 | Kernel::Avx2Narrow => {
             if !count.is_multiple_of(BLOCK) || !avx2::available() {
@@ -380,6 +398,164 @@ mod amx {
     }
 }
 
+/// Pixels the SIMD kernels take at a time, every channel block over them, so that their
+/// activations stay in L2.
+#[cfg(target_arch = "x86_64")]
+const PIXELS_IN_L2: usize = 128;
+
+/// Calls `block(co, q0)` for every block of `rows` channels × `pixels` pixels:
+/// [`PIXELS_IN_L2`] pixels at a time, every channel block over them.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn for_blocks(
+    channels: Range<usize>,
+    rows: usize,
+    count: usize,
+    pixels: usize,
+    mut block: impl FnMut(usize, usize),
+) {
+    for t0 in (0..count).step_by(PIXELS_IN_L2) {
+        let t1 = (t0 + PIXELS_IN_L2).min(count);
+        for co in channels.clone().step_by(rows) {
+            for q0 in (t0..t1).step_by(pixels) {
+                block(co, q0);
+            }
+        }
+    }
+}
+
+/// AVX-512 VNNI (Intel Ice Lake and later, AMD Zen 4 and later): `vpdpbusd` multiplies
+/// sixteen pixels' four activation bytes (`u8`, the VNNI order as it lies) by one channel's
+/// four weights (`i8`, broadcast) and adds each pixel's four products into its `i32` lane,
+/// exactly. A block is eight output channels × 32 pixels in sixteen accumulators: per group
+/// two activation loads and eight weight broadcasts feed sixteen products.
+#[cfg(target_arch = "x86_64")]
+mod vnni {
+    use crate::infer::tract_ops::quant_conv::gemm::{for_blocks, Columns, PackedWeights, CHUNK, GROUP};
+    use std::arch::asm;
+    use std::arch::x86_64::*;
+    use std::ops::Range;
+
+    /// Output channels one block covers (the `asm!` names them).
+    pub const ROWS: usize = 8;
+    /// Pixels one block covers: two registers of sixteen.
+    const PIXELS: usize = 32;
+
+    pub fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512vnni")
+    }
+
+    /// # Safety
+    /// AVX-512 VNNI must be [`available`]; `count` a multiple of [`PIXELS`], `channels` whole
+    /// blocks of [`ROWS`] inside `w`; `w.rows` packed; every chunk's pixels inside `a.base`;
+    /// `out` at least `count * channels.len()`.
+    #[target_feature(enable = "avx512f,avx512vnni")]
+    pub unsafe fn multiply(
+        a: &Columns,
+        w: &PackedWeights,
+        channels: Range<usize>,
+        count: usize,
+        out: &mut [i32],
+    ) {
+        let row_len = w.row_len();
+        for_blocks(channels.clone(), ROWS, count, PIXELS, |co, q0| {
+            // Safety (all below): reads of `w.rows`' rows `co..co + ROWS` and of each chunk's
+            // 128 bytes at pixel `q0`, stores of 32 sums at `q0` of those rows: inside, by the
+            // caller's promise.
+            unsafe {
+                let weights = w.rows.as_ptr().add(co * row_len);
+                let mut acc = [_mm512_setzero_si512(); 2 * ROWS];
+                for (kc, &off) in a.koffs.iter().enumerate() {
+                    let [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15] = &mut acc;
+                    // `asm!` as in the AVX2 kernels (no bounds checks in the loads).
+                    asm!(
+                        "2:",
+                        "vmovdqu32 {x0}, [{px}]",
+                        "vmovdqu32 {x1}, [{px} + 64]",
+                        "vpbroadcastd {w}, [{pw}]",
+                        "vpdpbusd {a0}, {x0}, {w}",
+                        "vpdpbusd {a1}, {x1}, {w}",
+                        "vpbroadcastd {w}, [{pw} + {rs}]",
+                        "vpdpbusd {a2}, {x0}, {w}",
+                        "vpdpbusd {a3}, {x1}, {w}",
+                        "vpbroadcastd {w}, [{pw} + {rs} * 2]",
+                        "vpdpbusd {a4}, {x0}, {w}",
+                        "vpdpbusd {a5}, {x1}, {w}",
+                        "vpbroadcastd {w}, [{pw} + {rs3}]",
+                        "vpdpbusd {a6}, {x0}, {w}",
+                        "vpdpbusd {a7}, {x1}, {w}",
+                        "vpbroadcastd {w}, [{pw4}]",
+                        "vpdpbusd {a8}, {x0}, {w}",
+                        "vpdpbusd {a9}, {x1}, {w}",
+                        "vpbroadcastd {w}, [{pw4} + {rs}]",
+                        "vpdpbusd {a10}, {x0}, {w}",
+                        "vpdpbusd {a11}, {x1}, {w}",
+                        "vpbroadcastd {w}, [{pw4} + {rs} * 2]",
+                        "vpdpbusd {a12}, {x0}, {w}",
+                        "vpdpbusd {a13}, {x1}, {w}",
+                        "vpbroadcastd {w}, [{pw4} + {rs3}]",
+                        "vpdpbusd {a14}, {x0}, {w}",
+                        "vpdpbusd {a15}, {x1}, {w}",
+                        "add {px}, {gs}",
+                        "add {pw}, 4",
+                        "add {pw4}, 4",
+                        "dec {n}",
+                        "jnz 2b",
+                        px = inout(reg) a.base.as_ptr().add(off + q0 * GROUP) => _,
+                        pw = inout(reg) weights.add(kc * CHUNK) => _,
+                        pw4 = inout(reg) weights.add(4 * row_len + kc * CHUNK) => _,
+                        n = inout(reg) CHUNK / GROUP => _,
+                        rs = in(reg) row_len,
+                        rs3 = in(reg) 3 * row_len,
+                        gs = in(reg) a.group_stride,
+                        x0 = out(zmm_reg) _,
+                        x1 = out(zmm_reg) _,
+                        w = out(zmm_reg) _,
+                        a0 = inout(zmm_reg) *a0,
+                        a1 = inout(zmm_reg) *a1,
+                        a2 = inout(zmm_reg) *a2,
+                        a3 = inout(zmm_reg) *a3,
+                        a4 = inout(zmm_reg) *a4,
+                        a5 = inout(zmm_reg) *a5,
+                        a6 = inout(zmm_reg) *a6,
+                        a7 = inout(zmm_reg) *a7,
+                        a8 = inout(zmm_reg) *a8,
+                        a9 = inout(zmm_reg) *a9,
+                        a10 = inout(zmm_reg) *a10,
+                        a11 = inout(zmm_reg) *a11,
+                        a12 = inout(zmm_reg) *a12,
+                        a13 = inout(zmm_reg) *a13,
+                        a14 = inout(zmm_reg) *a14,
+                        a15 = inout(zmm_reg) *a15,
+                        options(nostack, readonly),
+                    );
+                }
+                for (r, halves) in acc.chunks_exact(2).enumerate() {
+                    let o = out.as_mut_ptr().add((co - channels.start + r) * count + q0);
+                    _mm512_storeu_si512(o.cast(), halves[0]);
+                    _mm512_storeu_si512(o.add(16).cast(), halves[1]);
+                }
+            }
+        });
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod vnni {
+    use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights};
+    use std::ops::Range;
+
+    pub const ROWS: usize = 8;
+
+    pub fn available() -> bool {
+        false
+    }
+
+    pub unsafe fn multiply(_: &Columns, _: &PackedWeights, _: Range<usize>, _: usize, _: &mut [i32]) {
+        unreachable!("AVX-512 VNNI is x86-64 only and never reported available here")
+    }
+}
+
 /// AVX2 without VNNI (AMD Zen 2/3, Intel before Ice Lake), two kernels. `vpmaddwd` multiplies
 /// sixteen 16-bit pairs into eight exact `i32` sums, for any weights: a block is four output
 /// channels × eight pixels in eight accumulators. `vpmaddubsw` multiplies 32 `u8 × i8` pairs
@@ -390,7 +566,7 @@ mod amx {
 /// are taken 128 at a time so that their activations stay in L2 while every channel passes.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use crate::infer::tract_ops::quant_conv::gemm::{Columns, PackedWeights, CHUNK, GROUP};
+    use crate::infer::tract_ops::quant_conv::gemm::{for_blocks, Columns, PackedWeights, CHUNK, GROUP};
     use std::arch::asm;
     use std::arch::x86_64::*;
     use std::ops::Range;
@@ -398,24 +574,9 @@ mod avx2 {
     /// Output channels one block covers (the `asm!` names them).
     pub const ROWS: usize = 4;
     const PIXELS: usize = 8;
-    const PIXELS_IN_L2: usize = 128;
 
     pub fn available() -> bool {
         std::arch::is_x86_feature_detected!("avx2")
-    }
-
-    /// Calls `block(co, q0)` for every block of [`ROWS`] channels × `pixels` pixels: the pixels
-    /// [`PIXELS_IN_L2`] at a time, every channel block over them, so their activations stay in L2.
-    #[inline(always)]
-    fn for_blocks(channels: Range<usize>, count: usize, pixels: usize, mut block: impl FnMut(usize, usize)) {
-        for t0 in (0..count).step_by(PIXELS_IN_L2) {
-            let t1 = (t0 + PIXELS_IN_L2).min(count);
-            for co in channels.clone().step_by(ROWS) {
-                for q0 in (t0..t1).step_by(pixels) {
-                    block(co, q0);
-                }
-            }
-        }
     }
 
     /// # Safety
@@ -431,7 +592,7 @@ mod avx2 {
         out: &mut [i32],
     ) {
         let row_len = w.row_len();
-        for_blocks(channels.clone(), count, PIXELS, |co, q0| {
+        for_blocks(channels.clone(), ROWS, count, PIXELS, |co, q0| {
             // Safety (all below): reads of `w.wide`'s rows `co..co + ROWS` and of each
             // chunk's 32 bytes at pixel `q0`, stores of eight sums at `q0` of those rows:
             // inside, by the caller's promise.
@@ -525,7 +686,7 @@ mod avx2 {
         const NARROW_PIXELS: usize = 16;
         let row_len = w.row_len();
         let ones = _mm256_set1_epi16(1);
-        for_blocks(channels.clone(), count, NARROW_PIXELS, |co, q0| {
+        for_blocks(channels.clone(), ROWS, count, NARROW_PIXELS, |co, q0| {
             // Safety (all below): reads of `w.rows`' rows `co..co + ROWS` and of each
             // chunk's 64 bytes at pixel `q0`, stores of sixteen sums at `q0` of those rows:
             // inside, by the caller's promise.
