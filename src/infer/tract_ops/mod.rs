@@ -227,6 +227,48 @@ macro_rules! image_convolution_op {
 }
 use image_convolution_op;
 
+/// `fn $name(args) -> ret` that runs `$here(args)` compiled for AVX-512 (F, BW, VL) or AVX2
+/// where this CPU has them, else for the baseline; `$here` must be `#[inline(always)]`, so
+/// that its loops are compiled into each copy and vectorise 16 or 8 wide instead of baseline
+/// x86-64's 4. Only what is inlined gains: a closure handed to rayon, or a function that is
+/// not `#[inline(always)]`, is code of its own at the baseline (perf showed a fifth of
+/// ETH-XGaze's time in such closures on one Zen 5 thread), hence a copy per function.
+macro_rules! simd_copies {
+    ($(#[$meta:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? = $here:path;) => {
+        $(#[$meta])*
+        fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                /// # Safety
+                /// The CPU must have AVX-512 F, BW and VL.
+                #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx2")]
+                unsafe fn avx512($($arg: $ty),*) $(-> $ret)? {
+                    $here($($arg),*)
+                }
+                /// # Safety
+                /// The CPU must have AVX2.
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) $(-> $ret)? {
+                    $here($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512bw")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                {
+                    // Safety: the CPU has the features the copy is compiled for.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // Safety: as above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $here($($arg),*)
+        }
+    };
+}
+use simd_copies;
+
 /// The output fact of [`convolve_images`]: the input's batch, `[c_out, oh, ow]`.
 fn image_facts(inputs: &[&TypedFact], [c_out, oh, ow]: [usize; 3]) -> TractResult<TVec<TypedFact>> {
     Ok(tvec!(f32::fact(&[

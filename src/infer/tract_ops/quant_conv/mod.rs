@@ -10,6 +10,7 @@ mod gemm;
 
 pub(in crate::infer) use fuse::{fuse_dynamic_int8, register};
 
+use super::simd_copies;
 use gemm::{Columns, Kernel, PackedWeights, BLOCK, CHUNK, GROUP};
 use rayon::ThreadPool;
 use std::sync::Mutex;
@@ -240,32 +241,7 @@ impl QuantConv {
 
     /// The convolution of one `[c_in, h, w]` image into `[c_out, out_h, out_w]`.
     fn convolve(&self, input: &[f32], output: &mut [f32]) -> TractResult<()> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw") {
-            // Safety: the CPU has the features the copy is compiled for.
-            return unsafe { self.convolve_avx512(input, output) };
-        }
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // Safety: as above.
-            return unsafe { self.convolve_avx2(input, output) };
-        }
-        self.convolve_here(input, output)
-    }
-
-    /// The same for AVX2 (AMD Zen, older Intel): 8 wide.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn convolve_avx2(&self, input: &[f32], output: &mut [f32]) -> TractResult<()> {
-        self.convolve_here(input, output)
-    }
-
-    /// [`Self::convolve_here`] compiled for AVX-512: the loops around the product vectorise
-    /// 16 wide instead of baseline x86-64's 4 (the sums and roundings are the same).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx2")]
-    unsafe fn convolve_avx512(&self, input: &[f32], output: &mut [f32]) -> TractResult<()> {
-        self.convolve_here(input, output)
+        convolve_simd(self, input, output)
     }
 
     #[inline(always)]
@@ -364,19 +340,14 @@ impl QuantConv {
             return;
         }
         let per_tap = g.c_in / GROUP;
-        let plane = image.len() / per_tap;
         let groups = l.taps.len() * per_tap;
-        let gather = |first_group: usize, part: &mut [u8]| {
-            for (kg, group) in (first_group..groups).zip(part.chunks_exact_mut(l.group_stride)) {
-                let (tap, source) = (l.taps[kg / per_tap], &image[(kg % per_tap) * plane..][..plane]);
-                for (x, &(_, first)) in group[..l.count * GROUP].chunks_exact_mut(GROUP).zip(&l.pixels) {
-                    x.copy_from_slice(&source[(first + tap) * GROUP..][..GROUP]);
-                }
-            }
-        };
         let half = groups / 2;
         let (a, b) = patches.split_at_mut(half * l.group_stride);
-        side_by_side(pool, || gather(0, a), || gather(half, b));
+        side_by_side(
+            pool,
+            || gather_groups(l, image, per_tap, 0..half, a),
+            || gather_groups(l, image, per_tap, half..groups, b),
+        );
     }
 
     /// The integer product into `sums` and from it `output`, its output channels in two halves
@@ -397,7 +368,7 @@ impl QuantConv {
         let part = |channels: std::ops::Range<usize>, sums: &mut [i32], output: &mut [f32]| {
             let first = channels.start;
             gemm::multiply(columns, w, channels, count, sums)?;
-            self.scale_out(scaling, first, sums, output);
+            scale_out(self, scaling, first, sums, output);
             Ok::<(), String>(())
         };
         let result = match pool {
@@ -456,6 +427,50 @@ fn side_by_side<RA: Send, RB: Send>(
     }
 }
 
+simd_copies!(
+    /// [`QuantConv::convolve_here`] for this CPU's SIMD.
+    fn convolve_simd(q: &QuantConv, input: &[f32], output: &mut [f32]) -> TractResult<()> = QuantConv::convolve_here;
+);
+simd_copies!(
+    /// [`QuantConv::scale_out`] for this CPU's SIMD (it runs in a closure of its own).
+    fn scale_out(q: &QuantConv, s: &Scaling, first: usize, sums: &[i32], output: &mut [f32]) = QuantConv::scale_out;
+);
+simd_copies!(
+    /// [`fill_planes_here`] for this CPU's SIMD (it runs in a closure of its own).
+    fn fill_planes(
+        g: &Geometry,
+        x: &Quantised,
+        first_group: usize,
+        image: &mut [u8],
+        row_buffers: &mut [u8],
+        pixel_sums: &mut [i32],
+    ) = fill_planes_here;
+);
+simd_copies!(
+    /// [`gather_groups_here`] for this CPU's SIMD (it runs in a closure of its own).
+    fn gather_groups(l: &Layout, image: &[u8], per_tap: usize, groups: std::ops::Range<usize>, part: &mut [u8]) = gather_groups_here;
+);
+
+/// The patch groups `groups` into `part` (`[group][pixel][4]`, a group every
+/// `l.group_stride` bytes), each pixel's four bytes from the image's planes of four channels
+/// (`per_tap` planes, one a channel group).
+#[inline(always)]
+fn gather_groups_here(
+    l: &Layout,
+    image: &[u8],
+    per_tap: usize,
+    groups: std::ops::Range<usize>,
+    part: &mut [u8],
+) {
+    let plane = image.len() / per_tap;
+    for (kg, group) in groups.zip(part.chunks_exact_mut(l.group_stride)) {
+        let (tap, source) = (l.taps[kg / per_tap], &image[(kg % per_tap) * plane..][..plane]);
+        for (x, &(_, first)) in group[..l.count * GROUP].chunks_exact_mut(GROUP).zip(&l.pixels) {
+            x.copy_from_slice(&source[(first + tap) * GROUP..][..GROUP]);
+        }
+    }
+}
+
 /// What [`QuantConv::scale_out`] reads besides the sums.
 struct Scaling<'a> {
     /// Per pixel: the terms of the zero points that do not depend on the output channel.
@@ -466,6 +481,7 @@ struct Scaling<'a> {
 
 /// `DynamicQuantizeLinear`'s scale and zero point for `xs`, as the ONNX operator defines them
 /// (the range always holds 0).
+#[inline(always)]
 fn quantisation(xs: &[f32]) -> (f32, u8) {
     // Sixteen lanes so the fold vectorises; a NaN never wins a comparison.
     const LANES: usize = 16;
@@ -532,7 +548,7 @@ struct Quantised<'a> {
 /// and their Σ over each padded pixel into `pixel_sums`. Four channel rows are quantised whole
 /// (vectorised), then interleaved.
 #[inline(always)]
-fn fill_planes(
+fn fill_planes_here(
     g: &Geometry,
     x: &Quantised,
     first_group: usize,
