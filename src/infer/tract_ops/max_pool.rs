@@ -2,6 +2,7 @@
 //! tap: the 2×2 stride-2 pools of the MediaPipe networks get [`MaxPool2x2`], others (ResNet's
 //! padded 3×3 stride-2 stem pool) [`MaxPoolRows`].
 
+use super::simd_copies;
 use tract_linalg::multithread::{current_tract_executor, Executor};
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
@@ -206,6 +207,7 @@ impl MaxPoolRows {
 
     /// One plane. `folded` holds a window's rows folded into one, between padding at -∞ (which
     /// never wins: every window holds a value), so every column window is `kernel` taps long.
+    #[inline(always)]
     fn pool_plane(&self, plane: &[f32], pooled: &mut [f32], folded: &mut [f32]) {
         let larger = |a: f32, b: f32| if b > a { b } else { a };
         let width = self.input[1];
@@ -222,6 +224,19 @@ impl MaxPoolRows {
                     *f = larger(*f, v);
                 }
             }
+            if (kw, sx) == (3, 2) {
+                // ResNet's stem: each output the larger of a pair and the next pair's first, in
+                // passes over pairs that vectorise (the general fold below stays scalar).
+                let ow = out_row.len();
+                for (out, pair) in out_row.iter_mut().zip(folded[..2 * ow].chunks_exact(2)) {
+                    *out = larger(pair[0], pair[1]);
+                }
+                for (out, pair) in out_row.iter_mut().zip(folded[2..].chunks_exact(2)) {
+                    *out = larger(*out, pair[0]);
+                }
+                out_row[ow - 1] = larger(out_row[ow - 1], folded[2 * ow]);
+                continue;
+            }
             for (ox, out) in out_row.iter_mut().enumerate() {
                 let taps = &folded[ox * sx..][..kw];
                 *out = taps[1..].iter().fold(taps[0], |m, &v| larger(m, v));
@@ -229,6 +244,11 @@ impl MaxPoolRows {
         }
     }
 }
+
+simd_copies!(
+    /// [`MaxPoolRows::pool_plane`] for this CPU's SIMD (it runs in a closure of its own).
+    fn pool_plane(op: &MaxPoolRows, plane: &[f32], pooled: &mut [f32], folded: &mut [f32]) = MaxPoolRows::pool_plane;
+);
 
 impl Op for MaxPoolRows {
     fn name(&self) -> StaticName {
@@ -254,7 +274,7 @@ impl EvalOp for MaxPoolRows {
         let pool_planes = |plain: &[f32], out: &mut [f32], folded: &mut Vec<f32>| {
             let planes = plain.chunks_exact(plane_in);
             for (plane, pooled) in planes.zip(out.chunks_exact_mut(out_h * out_w)) {
-                self.pool_plane(plane, pooled, folded);
+                pool_plane(self, plane, pooled, folded);
             }
         };
         // Both halves' rows here, on the calling thread: a worker of the loop that steals a

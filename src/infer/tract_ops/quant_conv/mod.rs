@@ -518,11 +518,14 @@ fn round_even(x: f32) -> f32 {
     }
 }
 
+/// 1.5 · 2²³: adding and taking it away rounds an `f32` below 2²² to the nearest integer, ties
+/// to even, as `DynamicQuantizeLinear` rounds.
+const MAGIC: f32 = 12_582_912.0;
+
 /// `x` on the `u8` grid of `scale` and `zero` (`QuantizeLinear`: x / scale rounded half to
 /// even, plus the zero point, saturated), without a branch so that it vectorises.
 #[inline(always)]
 fn quantise(x: f32, scale: f32, zero: u8) -> u8 {
-    const MAGIC: f32 = 12_582_912.0;
     // Selects, not `f32::max` (whose NaN rule keeps it scalar). Far past the grid either way is
     // the same saturated value; a NaN fails every comparison and becomes -512.
     let v = x / scale;
@@ -563,13 +566,19 @@ fn fill_planes_here(
     let in_plane = g.h * g.w;
     for (group, planes) in (first_group..).zip(image.chunks_exact_mut(plane)) {
         for y in 0..g.h {
+            let channel_row = |b: usize| &x.input[(group * GROUP + b) * in_plane + y * g.w..][..g.w];
+            let row = &mut planes[((y + g.pads[0]) * wp + g.pads[1]) * GROUP..][..g.w * GROUP];
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // Safety: the CPU has AVX-512 F; each channel row holds the pixels `row` takes.
+                unsafe { quantise_four_avx512([0, 1, 2, 3].map(channel_row), x.scale, x.zero, row) };
+                continue;
+            }
             for (b, buffer) in row_buffers.chunks_exact_mut(g.w).enumerate() {
-                let values = &x.input[(group * GROUP + b) * in_plane + y * g.w..][..g.w];
-                for (q, &v) in buffer.iter_mut().zip(values) {
+                for (q, &v) in buffer.iter_mut().zip(channel_row(b)) {
                     *q = quantise(v, x.scale, x.zero);
                 }
             }
-            let row = &mut planes[((y + g.pads[0]) * wp + g.pads[1]) * GROUP..][..g.w * GROUP];
             for (x, pixel) in row.chunks_exact_mut(GROUP).enumerate() {
                 for (b, v) in pixel.iter_mut().enumerate() {
                     *v = row_buffers[b * g.w + x];
@@ -577,6 +586,40 @@ fn fill_planes_here(
             }
         }
         add_plane(pixel_sums, planes, GROUP);
+    }
+}
+
+/// Four channel rows quantised as [`quantise`] does each value, interleaved into `out`
+/// (`[pixel][4]`, `out.len() / 4` pixels), sixteen pixels a step (the last step masked): in
+/// one pass, where the portable path quantises into row buffers and interleaves byte by byte.
+///
+/// # Safety
+/// The CPU must have AVX-512 F; each row must hold at least `out.len() / 4` values.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn quantise_four_avx512(rows: [&[f32]; GROUP], scale: f32, zero: u8, out: &mut [u8]) {
+    use std::arch::x86_64::*;
+    const LANES: usize = 16;
+    let pixels = out.len() / GROUP;
+    let [scale, zero] = [scale, f32::from(zero)].map(|v| _mm512_set1_ps(v));
+    let [low, high, magic, none, top] = [-512.0, 512.0, MAGIC, 0.0, 255.0].map(|v| _mm512_set1_ps(v));
+    for x0 in (0..pixels).step_by(LANES) {
+        let mask = (u32::MAX >> (32 - (pixels - x0).min(LANES))) as __mmask16;
+        let mut word = _mm512_setzero_si512();
+        for (c, row) in rows.iter().enumerate() {
+            // Safety: the masked lanes are neither read nor written; the rest lie inside the
+            // rows and `out` (the caller's promise).
+            let v = unsafe { _mm512_maskz_loadu_ps(mask, row.as_ptr().add(x0)) };
+            let v = _mm512_div_ps(v, scale);
+            // `max` returns its second operand where the first is a NaN: -512, as the selects.
+            let v = _mm512_min_ps(_mm512_max_ps(v, low), high);
+            let v = _mm512_add_ps(_mm512_sub_ps(_mm512_add_ps(v, magic), magic), zero);
+            let v = _mm512_min_ps(_mm512_max_ps(v, none), top);
+            let byte = _mm512_sllv_epi32(_mm512_cvttps_epi32(v), _mm512_set1_epi32(8 * c as i32));
+            word = _mm512_or_si512(word, byte);
+        }
+        // Safety: as above.
+        unsafe { _mm512_mask_storeu_epi32(out.as_mut_ptr().add(x0 * GROUP).cast(), mask, word) };
     }
 }
 
