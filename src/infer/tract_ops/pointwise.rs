@@ -3,8 +3,8 @@
 //! declutter turns each into a matrix product that packs its activations every run (the face
 //! mesh's ran at ~9 G/s, 2.7 of its 5.7 ms; docs/PERFORMANCE.md). Here the output is computed
 //! straight from the NCHW planes: per block of pixels and of four output channels, each input
-//! channel's pixels times the four weights, added in channel order (AVX2 + FMA sixteen pixels
-//! at a time where the CPU has them, else slice loops that vectorise). Swapped in before the
+//! channel's pixels times the four weights, added in channel order (AVX-512 32 pixels at a
+//! time, AVX2 + FMA sixteen, where the CPU has them, else slice loops that vectorise). Swapped in before the
 //! declutter pass, while the node is still a convolution.
 
 use std::sync::Arc;
@@ -14,8 +14,6 @@ use tract_onnx::tract_core::{args_1, as_op, op_as_typed_op, op_out_of_plan};
 
 /// Output channels one block covers.
 const ROWS: usize = 4;
-/// Pixels one block covers: two AVX2 registers.
-const PIXELS: usize = 16;
 
 /// Replaces by [`Pointwise1x1`] every convolution it covers. Returns how many.
 pub(super) fn swap_pointwise(model: &mut TypedModel) -> TractResult<usize> {
@@ -108,8 +106,9 @@ impl Pointwise1x1 {
     fn convolve_on(&self, kernel: Kernel, input: &[f32], output: &mut [f32]) {
         let n = self.pixels;
         let blocks = self.blocks.chunks_exact(self.c_in * ROWS);
-        for p0 in (0..n).step_by(PIXELS) {
-            let len = PIXELS.min(n - p0);
+        let pixels = kernel.pixels();
+        for p0 in (0..n).step_by(pixels) {
+            let len = pixels.min(n - p0);
             for (block, weights) in blocks.clone().enumerate() {
                 let co = block * ROWS;
                 let bias = &self.bias[co..(co + ROWS).min(self.c_out)];
@@ -125,20 +124,45 @@ impl Pointwise1x1 {
 #[derive(Debug, Clone, Copy)]
 enum Kernel {
     #[cfg(target_arch = "x86_64")]
+    Avx512,
+    #[cfg(target_arch = "x86_64")]
     Avx2,
     /// Slice loops that vectorise on every target (NEON on the board); tests only on x86-64.
     Portable,
 }
 
 impl Kernel {
-    /// The kernel this CPU runs, where one beats tract's packed product: AVX2 + FMA on x86-64.
-    /// Elsewhere (the ARM board) tract's own NEON product stays until a NEON kernel is measured.
+    /// The kernel this CPU runs, where one beats tract's packed product: AVX-512 or AVX2 + FMA
+    /// on x86-64. Elsewhere (the ARM board) tract's own NEON product stays until a NEON kernel
+    /// is measured.
     fn here() -> Option<Self> {
+        Self::all_here().last().copied()
+    }
+
+    /// Every kernel of ours this CPU runs, the fastest last (the tests run each).
+    fn all_here() -> Vec<Self> {
+        let mut kernels = Vec::new();
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            return Some(Kernel::Avx2);
+        {
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                kernels.push(Kernel::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                kernels.push(Kernel::Avx512);
+            }
         }
-        None
+        kernels
+    }
+
+    /// Pixels one block covers: two registers.
+    fn pixels(self) -> usize {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => 32,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => 16,
+            Kernel::Portable => 16,
+        }
     }
 
     #[inline]
@@ -147,7 +171,7 @@ impl Kernel {
         let n = input.len() / c_in;
         let rows = bias.len();
         assert!(
-            len <= PIXELS
+            len <= self.pixels()
                 && p0 + len <= n
                 && (1..=ROWS).contains(&rows)
                 && out.len() >= (rows - 1) * n + p0 + len,
@@ -158,6 +182,9 @@ impl Kernel {
             // output (above).
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 => unsafe { avx2_block(input, [n, p0, len], weights, bias, out) },
+            // Safety: AVX-512 F present (`all_here`); the block as above.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { avx512_block(input, [n, p0, len], weights, bias, out) },
             Kernel::Portable => {
                 for (r, &b) in bias.iter().enumerate() {
                     let o = &mut out[r * n + p0..][..len];
@@ -216,13 +243,62 @@ unsafe fn avx2_block(
         let dst = out.as_mut_ptr().wrapping_add(p0);
         for (r, acc) in acc.iter().enumerate().take(bias.len()) {
             let row = dst.wrapping_add(r * n);
-            if len == PIXELS {
+            if len == 16 {
                 _mm256_storeu_ps(row, acc[0]);
                 _mm256_storeu_ps(row.wrapping_add(8), acc[1]);
             } else {
                 _mm256_maskstore_ps(row, masks[0], acc[0]);
                 _mm256_maskstore_ps(row.wrapping_add(8), masks[1], acc[1]);
             }
+        }
+    }
+}
+
+/// [`avx2_block`] 32 pixels wide in AVX-512 registers, the tail by mask registers; the same
+/// products in the same order, so the same values. Face mesh's 22: 0.75 → 0.41 ms on one Zen 5
+/// thread.
+///
+/// # Safety
+/// AVX-512 F present; `p0 + len ≤ n`, `len ≤ 32`, `input` holds `weights.len() / 4` planes of
+/// `n`, `out` holds `bias.len() ≤ 4` of them (the last up to `p0 + len`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn avx512_block(
+    input: &[f32],
+    [n, p0, len]: [usize; 3],
+    weights: &[f32],
+    bias: &[f32],
+    out: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let mask = |lanes: usize| (u32::MAX.checked_shr(32 - lanes.min(16) as u32).unwrap_or(0)) as __mmask16;
+    let masks = [mask(len), mask(len.saturating_sub(16))];
+    // As in `avx2_block`: masked loads and stores past the block's end (masked lanes are
+    // neither read nor written), `wrapping_add`, planes and weights by iterators. Safety (all
+    // below): every load is of a plane at pixels `p0..p0 + len`, every store of row
+    // `r < bias.len()` of `out` at the same pixels.
+    unsafe {
+        let mut acc = [[_mm512_setzero_ps(); 2]; ROWS];
+        for (acc, &b) in acc.iter_mut().zip(bias) {
+            *acc = [_mm512_set1_ps(b); 2];
+        }
+        for (w, plane) in weights.chunks_exact(ROWS).zip(input.chunks_exact(n)) {
+            let p = plane.as_ptr().wrapping_add(p0);
+            let x = [
+                _mm512_maskz_loadu_ps(masks[0], p),
+                _mm512_maskz_loadu_ps(masks[1], p.wrapping_add(16)),
+            ];
+            for (acc, &w) in acc.iter_mut().zip(w) {
+                let b = _mm512_set1_ps(w);
+                acc[0] = _mm512_fmadd_ps(b, x[0], acc[0]);
+                acc[1] = _mm512_fmadd_ps(b, x[1], acc[1]);
+            }
+        }
+        let dst = out.as_mut_ptr().wrapping_add(p0);
+        for (r, acc) in acc.iter().enumerate().take(bias.len()) {
+            let row = dst.wrapping_add(r * n);
+            _mm512_mask_storeu_ps(row, masks[0], acc[0]);
+            _mm512_mask_storeu_ps(row.wrapping_add(16), masks[1], acc[1]);
         }
     }
 }
@@ -250,18 +326,25 @@ mod tests {
     }
 
     /// Whole blocks, a pixel tail, channel counts that are not whole blocks, a single pixel:
-    /// each within f32 rounding of the definition on both kernels.
+    /// each within f32 rounding of the definition on every kernel this CPU runs.
     #[test]
     fn pointwise_convolutions_give_the_definitions_values() {
         let mut rng = crate::rng::SplitMix64::new(9);
-        for (c_in, c_out, n) in [(16, 16, 64), (32, 64, 37), (5, 6, 16), (128, 32, 9), (3, 1, 1)] {
+        for (c_in, c_out, n) in [
+            (16, 16, 64),
+            (32, 64, 37),
+            (5, 6, 16),
+            (128, 32, 9),
+            (3, 1, 1),
+            (8, 4, 50),
+        ] {
             let mut random =
                 |k: usize| -> Vec<f32> { (0..k).map(|_| rng.below(2001) as f32 / 1000.0 - 1.0).collect() };
             let (input, weights, bias) = (random(c_in * n), random(c_out * c_in), random(c_out));
             let op = Pointwise1x1::new([c_in, 1, n], &weights, &bias).unwrap();
             let expected = reference(c_in, n, &input, &weights, &bias);
-            let kernels = [Some(Kernel::Portable), Kernel::here()];
-            for kernel in kernels.into_iter().flatten() {
+            let kernels = [Kernel::Portable].into_iter().chain(Kernel::all_here());
+            for kernel in kernels {
                 let mut got = vec![f32::NAN; c_out * n];
                 op.convolve_on(kernel, &input, &mut got);
                 for (i, (a, b)) in got.iter().zip(&expected).enumerate() {
