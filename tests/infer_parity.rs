@@ -221,9 +221,16 @@ fn the_dynamic_int8_network_runs_every_convolution_fused_on_tract() {
         ops.iter().all(|o| !o.contains("Quantize") && !o.contains("Cast")),
         "{ops:?}"
     );
-    // Its one f32 convolution, the first, on AMX-BF16 tiles where the CPU has them.
-    let stem = ops.iter().filter(|o| o.as_str() == "Bf16Conv").count();
-    assert_eq!(stem, usize::from(nico_gaze::infer::cpu::amx_bf16()), "{ops:?}");
+    // Its one f32 convolution, the first, on AMX-BF16 tiles where the CPU has them, else on
+    // our AVX-512 stem where it has that.
+    let count = |op: &str| ops.iter().filter(|o| o.as_str() == op).count();
+    let amx = nico_gaze::infer::cpu::amx_bf16();
+    #[cfg(target_arch = "x86_64")]
+    let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx512 = false;
+    assert_eq!(count("Bf16Conv"), usize::from(amx), "{ops:?}");
+    assert_eq!(count("StemConv"), usize::from(!amx && avx512), "{ops:?}");
 }
 
 /// rten 0.27 has no QLinearConv: the int8 ETH-XGaze graph is refused at load, naming rten, the

@@ -179,7 +179,7 @@ impl Depthwise3x3 {
 
 /// Input row `row` at padded column `left` onwards, its even padded columns into `even` and its
 /// odd ones into `odd` (padded column `c` at `c / 2` of its half): in pairs, which vectorise.
-fn split_columns(row: &[f32], left: usize, even: &mut [f32], odd: &mut [f32]) {
+pub(super) fn split_columns(row: &[f32], left: usize, even: &mut [f32], odd: &mut [f32]) {
     let (row, first) = match row.split_first() {
         Some((&v, rest)) if left % 2 == 1 => {
             odd[left / 2] = v;

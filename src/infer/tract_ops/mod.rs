@@ -1,7 +1,7 @@
 //! Faster ops of ours for the tract ops and op chains that cost our networks most (`bench
 //! profile` shows where tract's time goes; docs/PERFORMANCE.md). Three ways in: swapped in
 //! after tract's declutter pass ([`swap_ours`]: pools, PReLU, depthwise convolutions, f32
-//! convolutions on AMX-BF16), before it ([`swap_before_declutter`]: 1 × 1 convolutions, which
+//! first convolutions on AMX-BF16 or AVX-512), before it ([`swap_before_declutter`]: 1 × 1 convolutions, which
 //! the pass turns into matrix products), or written into the ONNX graph before tract parses it
 //! as a node only our [`register`] makes loadable ([`fuse_dynamic_int8`]). Each
 //! computes the values of what it replaces, so the ONNX files, their specs and the parity
@@ -13,6 +13,7 @@ mod max_pool;
 mod pointwise;
 mod prelu;
 mod quant_conv;
+mod stem_conv;
 
 pub(super) use quant_conv::{fuse_dynamic_int8, register};
 
@@ -27,6 +28,7 @@ pub(super) struct Swapped {
     pub prelus: usize,
     pub depthwise: usize,
     pub bf16_convs: usize,
+    pub stem_convs: usize,
 }
 
 /// Swaps every node one of our ops covers, in a decluttered model.
@@ -37,6 +39,8 @@ pub(super) fn swap_ours(model: &mut TypedModel) -> TractResult<Swapped> {
         prelus: prelu::swap_prelus(model)?,
         depthwise: depthwise::swap_depthwise(model)?,
         bf16_convs: bf16_conv::swap_bf16_convs(model)?,
+        // After `Bf16Conv`, which takes the same convolutions on AMX-BF16.
+        stem_convs: stem_conv::swap_stem_convs(model)?,
     })
 }
 
