@@ -296,6 +296,7 @@ super::image_convolution_op!(Depthwise3x3, "Depthwise3x3");
 
 #[cfg(test)]
 mod tests {
+    use super::super::testing::{assert_close, uniform};
     use super::*;
 
     /// The convolution as its definition says, in plain loops.
@@ -344,8 +345,7 @@ mod tests {
                 stride,
                 pads,
             };
-            let mut random =
-                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.below(2001) as f32 / 1000.0 - 1.0).collect() };
+            let mut random = |n: usize| uniform(&mut rng, n);
             let (input, weights, bias) = (random(c * h * w), random(9 * c), random(c));
             let op = Depthwise3x3::new(g.clone(), &weights, &bias).unwrap();
             let [oh, ow] = g.output().unwrap();
@@ -353,12 +353,7 @@ mod tests {
             for kernel in [RowKernel::Portable, RowKernel::here()] {
                 let mut got = vec![f32::NAN; c * oh * ow];
                 op.convolve_on(kernel, &input, &mut got).unwrap();
-                for (i, (a, b)) in got.iter().zip(&expected).enumerate() {
-                    assert!(
-                        (a - b).abs() <= 1e-5,
-                        "{g:?} on {kernel:?}, value {i}: {a} vs {b}"
-                    );
-                }
+                assert_close(&got, &expected, 1e-5, &format!("{g:?} on {kernel:?}"));
             }
         }
     }

@@ -295,6 +295,20 @@ mod testing {
         (view.shape().to_vec(), view.iter().copied().collect())
     }
 
+    /// `n` values spread over [-1, 1] in steps of 0.001: the weights, biases and images of the
+    /// convolution tests.
+    pub fn uniform(rng: &mut crate::rng::SplitMix64, n: usize) -> Vec<f32> {
+        (0..n).map(|_| rng.below(2001) as f32 / 1000.0 - 1.0).collect()
+    }
+
+    /// Each value of `got` within `tolerance` of `expected`'s; `what` names the case.
+    pub fn assert_close(got: &[f32], expected: &[f32], tolerance: f32, what: &str) {
+        assert_eq!(got.len(), expected.len(), "{what}: lengths");
+        for (i, (a, b)) in got.iter().zip(expected).enumerate() {
+            assert!((a - b).abs() <= tolerance, "{what}, value {i}: {a} vs {b}");
+        }
+    }
+
     /// Random values with ties (a small set of levels), so "which of two equal values" and
     /// negative numbers are both exercised.
     pub fn input(shape: &[usize]) -> Tensor {

@@ -309,6 +309,7 @@ super::image_convolution_op!(Pointwise1x1, "Pointwise1x1");
 
 #[cfg(test)]
 mod tests {
+    use super::super::testing::{assert_close, uniform};
     use super::*;
 
     /// The convolution as its definition says, in plain loops.
@@ -338,8 +339,7 @@ mod tests {
             (3, 1, 1),
             (8, 4, 50),
         ] {
-            let mut random =
-                |k: usize| -> Vec<f32> { (0..k).map(|_| rng.below(2001) as f32 / 1000.0 - 1.0).collect() };
+            let mut random = |k: usize| uniform(&mut rng, k);
             let (input, weights, bias) = (random(c_in * n), random(c_out * c_in), random(c_out));
             let op = Pointwise1x1::new([c_in, 1, n], &weights, &bias).unwrap();
             let expected = reference(c_in, n, &input, &weights, &bias);
@@ -347,12 +347,12 @@ mod tests {
             for kernel in kernels {
                 let mut got = vec![f32::NAN; c_out * n];
                 op.convolve_on(kernel, &input, &mut got);
-                for (i, (a, b)) in got.iter().zip(&expected).enumerate() {
-                    assert!(
-                        (a - b).abs() <= 1e-4,
-                        "{c_in} → {c_out} × {n} on {kernel:?}, value {i}: {a} vs {b}"
-                    );
-                }
+                assert_close(
+                    &got,
+                    &expected,
+                    1e-4,
+                    &format!("{c_in} → {c_out} × {n} on {kernel:?}"),
+                );
             }
         }
     }

@@ -317,6 +317,7 @@ super::image_convolution_op!(StemConv, "StemConv");
 
 #[cfg(test)]
 mod tests {
+    use super::super::testing::{assert_close, uniform};
     use super::*;
 
     /// The convolution as its definition says, in plain loops over the unpadded input.
@@ -376,8 +377,7 @@ mod tests {
                 kernel,
                 pads,
             };
-            let mut random =
-                |k: usize| -> Vec<f32> { (0..k).map(|_| rng.below(2001) as f32 / 1000.0 - 1.0).collect() };
+            let mut random = |k: usize| uniform(&mut rng, k);
             let (input, weights, bias) = (
                 random(c_in * h * w),
                 random(c_out * c_in * kernel[0] * kernel[1]),
@@ -394,12 +394,7 @@ mod tests {
             })
             .unwrap();
             for (got, how) in [(&alone, "one thread"), (&split, "two")] {
-                for (i, (a, b)) in got.iter().zip(&expected).enumerate() {
-                    assert!(
-                        (a - b).abs() <= 1e-4,
-                        "{g:?} → {c_out} on {how}, value {i}: {a} vs {b}"
-                    );
-                }
+                assert_close(got, &expected, 1e-4, &format!("{g:?} → {c_out} on {how}"));
             }
         }
     }
