@@ -141,17 +141,19 @@ impl Kernel {
 
     /// Every kernel of ours this CPU runs, the fastest last (the tests run each).
     fn all_here() -> Vec<Self> {
-        let mut kernels = Vec::new();
         #[cfg(target_arch = "x86_64")]
         {
+            let mut kernels = Vec::new();
             if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
                 kernels.push(Kernel::Avx2);
             }
             if std::arch::is_x86_feature_detected!("avx512f") {
                 kernels.push(Kernel::Avx512);
             }
+            kernels
         }
-        kernels
+        #[cfg(not(target_arch = "x86_64"))]
+        Vec::new()
     }
 
     /// Pixels one block covers: two registers.

@@ -100,6 +100,7 @@ impl Geometry {
 
     /// Where tap `kx` of output column 0 lies in a stored row: padded column `kx` is value
     /// `kx / 2` of the even half or of the odd half.
+    #[cfg(target_arch = "x86_64")]
     fn tap_start(&self, kx: usize) -> usize {
         let odd_half = self.padded()[1].div_ceil(2);
         if kx % 2 == 1 {

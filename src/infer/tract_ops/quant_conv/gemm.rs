@@ -45,6 +45,8 @@ pub struct PackedWeights {
     /// any `u8`), or for the narrow kernel the centre that leaves the fewest outliers.
     pub centre: i32,
     rows: Vec<i8>,
+    /// Read by the AVX2 kernel only (x86-64).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     wide: Vec<i16>,
     /// The narrow kernel's weights farther than [`NARROW_REACH`] from the centre: their rows
     /// hold the nearest value in reach, and what is left is added by [`add_outliers`].
