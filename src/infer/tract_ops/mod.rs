@@ -137,6 +137,35 @@ fn const_conv(model: &TypedModel, node: &TypedNode) -> TractResult<Option<ConstC
     }))
 }
 
+/// A convolution's shape: input `[c_in, h, w]`, kernel `kh × kw`, strides, pads `[top, left,
+/// bottom, right]` (zeros). `Bf16Conv`'s and `StemConv`'s.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub(super) struct ConvGeometry {
+    pub c_in: usize,
+    pub h: usize,
+    pub w: usize,
+    pub kernel: [usize; 2],
+    pub strides: [usize; 2],
+    pub pads: [usize; 4],
+}
+
+impl ConvGeometry {
+    /// The padded input's `[rows, columns]`.
+    fn padded(&self) -> [usize; 2] {
+        [
+            self.h + self.pads[0] + self.pads[2],
+            self.w + self.pads[1] + self.pads[3],
+        ]
+    }
+
+    /// The output's `[rows, columns]`, `None` where the kernel does not fit the padded input.
+    fn output(&self) -> Option<[usize; 2]> {
+        let ([hp, wp], [kh, kw], [sy, sx]) = (self.padded(), self.kernel, self.strides);
+        (kh > 0 && kw > 0 && hp >= kh && wp >= kw && sy > 0 && sx > 0)
+            .then(|| [(hp - kh) / sy + 1, (wp - kw) / sx + 1])
+    }
+}
+
 /// The constant at `outlet`, also where it still goes through a `Cast` (before declutter, a
 /// convolution's bias does: [`swap_before_declutter`]).
 fn constant(model: &TypedModel, outlet: OutletId) -> TractResult<Option<Arc<Tensor>>> {

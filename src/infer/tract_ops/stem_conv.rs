@@ -9,6 +9,7 @@
 //! AMX host `Bf16Conv` takes these convolutions first; elsewhere tract keeps them).
 
 use super::depthwise::split_columns;
+use super::ConvGeometry as Geometry;
 use std::sync::Mutex;
 use tract_linalg::multithread::{current_tract_executor, Executor};
 use tract_onnx::prelude::*;
@@ -64,35 +65,14 @@ fn stem_conv(model: &TypedModel, node: &TypedNode) -> TractResult<Option<StemCon
         h,
         w,
         kernel: conv.kernel,
+        strides: conv.strides,
         pads: conv.pads,
     };
     Ok(StemConv::new(geometry, &conv.weights, &conv.bias))
 }
 
-/// The convolution's shape: input `[c_in, h, w]`, kernel `kh × kw`, pads `[top, left, bottom,
-/// right]` (zeros); stride 2.
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
-struct Geometry {
-    c_in: usize,
-    h: usize,
-    w: usize,
-    kernel: [usize; 2],
-    pads: [usize; 4],
-}
-
+/// Where a stem's padded rows lie in its planes (the geometry's strides are 2).
 impl Geometry {
-    fn padded(&self) -> [usize; 2] {
-        [
-            self.h + self.pads[0] + self.pads[2],
-            self.w + self.pads[1] + self.pads[3],
-        ]
-    }
-
-    fn output(&self) -> Option<[usize; 2]> {
-        let ([hp, wp], [kh, kw]) = (self.padded(), self.kernel);
-        (kh >= 1 && kw >= 1 && hp >= kh && wp >= kw).then(|| [(hp - kh) / 2 + 1, (wp - kw) / 2 + 1])
-    }
-
     /// A padded row as stored: its even columns, then its odd ones (`depthwise`'s layout).
     fn row_len(&self) -> usize {
         self.padded()[1] + 1
@@ -140,13 +120,15 @@ impl Eq for StemConv {}
 
 impl StemConv {
     /// `weights` `[c_out, c_in, kh, kw]`, `bias` one per output channel; `None` when they
-    /// disagree with the geometry, it has no output or the output channels are not whole blocks.
+    /// disagree with the geometry, it has no output, its strides are not 2 or the output channels
+    /// are not whole blocks.
     fn new(geometry: Geometry, weights: &[f32], bias: &[f32]) -> Option<Self> {
         let out = geometry.output()?;
         let (c_in, [kh, kw], c_out) = (geometry.c_in, geometry.kernel, bias.len());
         let taps = c_in * kh * kw;
         if c_in == 0
             || c_out == 0
+            || geometry.strides != [2, 2]
             || kw > MAX_K
             || !c_out.is_multiple_of(ROWS)
             || weights.len() != c_out * taps
@@ -376,6 +358,7 @@ mod tests {
                 h,
                 w,
                 kernel,
+                strides: [2, 2],
                 pads,
             };
             let mut random = |k: usize| uniform(&mut rng, k);
@@ -407,6 +390,7 @@ mod tests {
             h: 8,
             w: 8,
             kernel: [3, 3],
+            strides: [2, 2],
             pads: [1, 1, 1, 1],
         };
         assert!(StemConv::new(g.clone(), &[0.0; 8 * 27], &[0.0; 8]).is_some());

@@ -50,29 +50,7 @@ fn bf16_conv(model: &TypedModel, node: &TypedNode) -> TractResult<Option<Bf16Con
     Ok(Bf16Conv::new(geometry, &conv.weights, &conv.bias))
 }
 
-/// A convolution's shape: input `[c_in, h, w]`, kernel `kh × kw`, strides, pads `[top, left,
-/// bottom, right]` (zeros).
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
-pub(super) struct Geometry {
-    pub c_in: usize,
-    pub h: usize,
-    pub w: usize,
-    pub kernel: [usize; 2],
-    pub strides: [usize; 2],
-    pub pads: [usize; 4],
-}
-
-impl Geometry {
-    fn output(&self) -> Option<[usize; 2]> {
-        let (hp, wp) = (
-            self.h + self.pads[0] + self.pads[2],
-            self.w + self.pads[1] + self.pads[3],
-        );
-        let [kh, kw] = self.kernel;
-        let [sy, sx] = self.strides;
-        (hp >= kh && wp >= kw && sy > 0 && sx > 0).then(|| [(hp - kh) / sy + 1, (wp - kw) / sx + 1])
-    }
-}
+use super::ConvGeometry as Geometry;
 
 /// The op, weights split and buffers sized at load.
 #[derive(Clone)]

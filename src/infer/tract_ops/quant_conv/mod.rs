@@ -11,6 +11,7 @@ mod gemm;
 pub(in crate::infer) use fuse::{fuse_dynamic_int8, register};
 
 use super::simd_copies;
+use super::ConvGeometry as Geometry;
 use gemm::{Columns, Kernel, PackedWeights, BLOCK, CHUNK, GROUP};
 use rayon::ThreadPool;
 use std::sync::Mutex;
@@ -19,33 +20,9 @@ use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 use tract_onnx::tract_core::{args_1, as_op, op_as_typed_op, op_out_of_plan};
 
-/// A convolution's shape: input `[1, c_in, h, w]`, kernel `kh × kw`, strides, pads
-/// `[top, left, bottom, right]` (filled with the input's zero point, i.e. zeros).
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
-pub(super) struct Geometry {
-    pub c_in: usize,
-    pub h: usize,
-    pub w: usize,
-    pub kernel: [usize; 2],
-    pub strides: [usize; 2],
-    pub pads: [usize; 4],
-}
-
+/// What the fused convolution reads of a convolution's shape (its pads hold the input's zero
+/// point: zeros once shifted).
 impl Geometry {
-    fn padded(&self) -> [usize; 2] {
-        [
-            self.h + self.pads[0] + self.pads[2],
-            self.w + self.pads[1] + self.pads[3],
-        ]
-    }
-
-    pub fn output(&self) -> Option<[usize; 2]> {
-        let [hp, wp] = self.padded();
-        let [kh, kw] = self.kernel;
-        let [sy, sx] = self.strides;
-        (hp >= kh && wp >= kw && sy > 0 && sx > 0).then(|| [(hp - kh) / sy + 1, (wp - kw) / sx + 1])
-    }
-
     fn patch_len(&self) -> usize {
         self.kernel[0] * self.kernel[1] * self.c_in
     }
